@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import json
 import logging
 import math
@@ -99,6 +100,15 @@ class CVAERelocEnv(gym.Env):
     | ``sample_spread`` | (2,) | float32 | RMS distance of the samples' centres to their mean (m), mean rotation angle to the medoid sample (deg) |
     | ``image`` | (H, W, 3) | uint8 | the rendered view (only with ``include_image=True``) |
     | ``uncertainty_smoothed`` | (1,) | float32 | exponential moving average of ``uncertainty`` over the episode (only with ``uncertainty_ema > 0``; temporal filtering, beyond the paper) |
+    | ``uncertainty_sequence`` | (1,) | float32 | sequence uncertainty over the last ``uncertainty_window`` frames (only with ``uncertainty_window >= 2``; see below) |
+
+    ``uncertainty_sequence`` [beyond the paper] is -(1/N) sum_i (1/|W|) sum_{tau in W} log p(y_hat_i
+    delta_tau | x_tau): the current frame's samples y_hat_i are carried to each frame tau of the
+    window W (this one and up to ``uncertainty_window - 1`` before it, in this episode) by the
+    camera's relative motion delta_tau = cam_now_from_cam_tau (exact odometry from the simulator,
+    as an IMU / visual odometry would give), and scored under that frame's image. It is the
+    per-frame likelihood of the trajectory hypothesis "the camera is at y_hat_i now and moved as
+    it did"; a model that knows the place is consistent across frames.
 
     ## Rewards
 
@@ -134,7 +144,7 @@ class CVAERelocEnv(gym.Env):
     ``gym.make("CVAEReloc-v0", scene_family="corridor", scene_params=None, scene_seed=0,
     lighting="default", checkpoint=None, n_samples=32, m_samples=32, image_size=None,
     include_image=False, continuous=False, reward="confident_correct", uncertainty_ema=0.0,
-    render_mode=None, ...)``:
+    uncertainty_window=0, render_mode=None, ...)``:
     ``checkpoint=None`` uses the bundled model (and its scene, unless ``scene_family`` /
     ``scene_params`` are given); ``image_size`` defaults to the model's input size.
 
@@ -168,6 +178,7 @@ class CVAERelocEnv(gym.Env):
         confident_uncertainty: float | None = None,
         uncertainty_gain: float = 0.1,
         uncertainty_ema: float = 0.0,
+        uncertainty_window: int = 0,
         step_cost: float = 0.01,
         success_bonus: float = 1.0,
         yfov_deg: float = 70.0,
@@ -215,6 +226,11 @@ class CVAERelocEnv(gym.Env):
             raise ValueError(f"uncertainty_ema must be in [0, 1), got {uncertainty_ema}")
         self.uncertainty_ema = float(uncertainty_ema)
         self._smoothed: float | None = None
+        if isinstance(uncertainty_window, bool) or not isinstance(uncertainty_window, (int, np.integer)) \
+                or uncertainty_window < 0 or uncertainty_window == 1:
+            raise ValueError(f"uncertainty_window must be 0 (off) or an integer >= 2, got {uncertainty_window!r}")
+        self.uncertainty_window = int(uncertainty_window)
+        self._history: collections.deque = collections.deque(maxlen=max(1, self.uncertainty_window - 1))
 
         from synth_scenes import distance_to_trajectory, make_scene  # noqa: F401  (cheap: no GL here)
 
@@ -234,6 +250,8 @@ class CVAERelocEnv(gym.Env):
         }
         if self.uncertainty_ema > 0:
             obs["uncertainty_smoothed"] = spaces.Box(*UNCERTAINTY_BOUNDS, shape=(1,), dtype=np.float32)
+        if self.uncertainty_window >= 2:
+            obs["uncertainty_sequence"] = spaces.Box(*UNCERTAINTY_BOUNDS, shape=(1,), dtype=np.float32)
         if include_image:
             obs["image"] = spaces.Box(0, 255, (self.image_size, self.image_size, 3), dtype=np.uint8)
         self.observation_space = spaces.Dict(obs)
@@ -289,6 +307,7 @@ class CVAERelocEnv(gym.Env):
             feats = self.model.features(image[None])
             score, samples, ll = self.model.epistemic_score(features=feats, n=self.n_samples, m=self.m_samples,
                                                             generator=self._torch_gen, return_samples=True)
+        seq_unc = self._sequence_uncertainty(feats, samples, ll, T) if self.uncertainty_window >= 2 else None
         samples = samples[0].double().cpu()
         score = float(score[0])
         uncertainty = float(np.clip(-score, *UNCERTAINTY_BOUNDS)) if math.isfinite(score) else UNCERTAINTY_BOUNDS[1]
@@ -319,6 +338,8 @@ class CVAERelocEnv(gym.Env):
         self._smoothed = uncertainty if (self._smoothed is None or a == 0) else a * self._smoothed + (1 - a) * uncertainty
         if a > 0:
             obs["uncertainty_smoothed"] = np.array([self._smoothed], dtype=np.float32)
+        if seq_unc is not None:
+            obs["uncertainty_sequence"] = np.array([seq_unc], dtype=np.float32)
         info = {
             "world_from_cam": T.copy(),
             "t_err_m": t_err,
@@ -330,10 +351,27 @@ class CVAERelocEnv(gym.Env):
             "epistemic_score": score,
             "uncertainty": uncertainty,
             "uncertainty_smoothed": float(self._smoothed),
+            "uncertainty_sequence": seq_unc,
             "light_scale": self._light_scale,
         }
         self._last = {"image": image, "samples": samples.numpy(), "log_lik": ll[0].cpu().numpy(), "info": info}
         return obs, info
+
+    @torch.no_grad()
+    def _sequence_uncertainty(self, feats: torch.Tensor, samples: torch.Tensor, ll: torch.Tensor, T: np.ndarray) -> float:
+        """Sequence uncertainty (see the class docstring); remembers this frame for the next ones.
+
+        feats (1, F), samples (1, N, 4, 4) and their log-likelihoods ll (1, N) under this frame, T the
+        true pose (only its motion relative to the window's earlier frames is used)."""
+        terms = [ll[0].double()]
+        for f_tau, T_tau in self._history:
+            delta = torch.as_tensor(np.linalg.inv(T) @ T_tau, dtype=samples.dtype, device=samples.device)
+            carried = samples @ delta  # world_from_cam_tau hypotheses: y_hat_i cam_now_from_cam_tau
+            terms.append(self.model.log_likelihood(carried, m=self.m_samples, features=f_tau,
+                                                   generator=self._torch_gen)[0].double())
+        self._history.append((feats, T.copy()))
+        score = float(torch.stack(terms).mean())
+        return float(np.clip(-score, *UNCERTAINTY_BOUNDS)) if math.isfinite(score) else UNCERTAINTY_BOUNDS[1]
 
     def _success(self, info: dict) -> bool:
         return (info["t_err_m"] < self.success_t_m and info["r_err_deg"] < self.success_r_deg
@@ -348,6 +386,7 @@ class CVAERelocEnv(gym.Env):
             raise RuntimeError("reset() called on a closed CVAERelocEnv")
         options = dict(options or {})
         self._smoothed = None
+        self._history.clear()
         unknown = set(options) - {"start", "ood_family", "level", "world_from_cam", "light_scale"}
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}")

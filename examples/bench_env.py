@@ -17,10 +17,11 @@ import numpy as np
 import torch
 
 
-def bench(size: int, include_image: bool, steps: int, n: int = 32, m: int = 32) -> dict:
+def bench(size: int, include_image: bool, steps: int, n: int = 32, m: int = 32, window: int = 0) -> dict:
     from envs.cvae_reloc import CVAERelocEnv
 
-    env = CVAERelocEnv(image_size=size, include_image=include_image, n_samples=n, m_samples=m)
+    env = CVAERelocEnv(image_size=size, include_image=include_image, n_samples=n, m_samples=m,
+                       uncertainty_window=window)
     env.reset(seed=0, options={"start": "mapped"})
     rng = np.random.default_rng(0)
     actions = rng.integers(0, 8, steps)
@@ -51,7 +52,8 @@ def bench(size: int, include_image: bool, steps: int, n: int = 32, m: int = 32) 
     env.close()
     k = len(poses)
     ms = lambda x: 1000 * x / k  # noqa: E731
-    return {"size": size, "include_image": include_image, "n": n, "m": m, "steps_per_s": k / total,
+    return {"size": size, "include_image": include_image, "n": n, "m": m, "uncertainty_window": window,
+            "steps_per_s": k / total,
             "ms_per_step": ms(total), "render_ms": ms(t_render), "backbone_ms": ms(t_backbone),
             "scoring_ms": ms(t_score), "other_ms": ms(total - t_render - t_backbone - t_score)}
 
@@ -60,7 +62,11 @@ def main(steps: int = 200) -> list[dict]:
     from reloc.train import set_threads
 
     set_threads()
-    return [bench(size, img, steps) for size in (64, 128) for img in (False, True)]
+    rows = [bench(size, img, steps) for size in (64, 128) for img in (False, True)]
+    rows.append(bench(128, False, steps, window=4))  # sequence uncertainty: 3 more likelihood evaluations per step
+    base = next(r for r in rows if r["size"] == 128 and not r["include_image"] and r["uncertainty_window"] == 0)
+    rows[-1]["slowdown_vs_window_0"] = base["steps_per_s"] / rows[-1]["steps_per_s"]
+    return rows
 
 
 if __name__ == "__main__":

@@ -78,7 +78,8 @@ class BenchmarkConfig:
     numbing_frames: int = 10
     numbing_threshold_m: float = 1.0
     cvae_model_overrides: dict = field(default_factory=dict)
-    combine: bool = True  # also evaluate "cvae+hrapr" (standardised sum), a numbing fix
+    combine: bool = True  # also evaluate "cvae+hrapr" (standardised sum) and "cvae+hrapr-learned", numbing fixes
+    store_frames: bool = True  # keep per-frame uncertainties, OOD family and level in results.json
 
     @classmethod
     def quick(cls, out: str = "outputs/benchmark_quick") -> "BenchmarkConfig":
@@ -428,22 +429,27 @@ def main(cfg: BenchmarkConfig, progress: bool = True) -> Path:
                 fitted[method] = meth
                 preds[method] = pred
             if cfg.combine and "cvae" in preds and "hrapr" in preds:
-                # numbing fix [beyond the paper]: CVAE likelihood + HR-APR-like similarity, each
-                # standardised by its median / IQR on the in-distribution test frames (a calibration
-                # set), summed; errors are the CVAE's (its samples)
-                test = frames["family"] == "test"
-                parts = []
-                for name in ("cvae", "hrapr"):
-                    u = preds[name].uncertainty.double()
-                    med = u[test].median()
-                    iqr = (u[test].quantile(0.75) - u[test].quantile(0.25)).clamp_min(1e-6)
-                    parts.append((u - med) / iqr)
+                # numbing fix [beyond the paper]: the CVAE likelihood with an HR-APR-like similarity,
+                # (1) standardised on the in-distribution test frames and summed, (2) a logistic
+                # regression fitted leave-one-OOD-axis-out (reloc.combine); errors are the CVAE's samples
+                from reloc.combine import cross_fitted_logistic, standardized_sum
                 from reloc.methods import Prediction
 
-                comb = Prediction(preds["cvae"].point, (parts[0] + parts[1]).float(), preds["cvae"].samples)
-                run["methods"]["cvae+hrapr"] = _evaluate(comb, frames, cfg, "cvae", scene, family in AMBIGUOUS)
-                logger.info("%s seed %d %s: AUROC pooled %.2f, rho_t %.2f (%.0f s)", family, seed, method,
-                            ev["auroc_pooled"], ev["rho_t_all"], run["timings"][method])
+                test = frames["family"] == "test"
+                signals = [np.nan_to_num(preds[k].uncertainty.double().numpy(), nan=1e9, posinf=1e9, neginf=-1e9)
+                           for k in ("cvae", "hrapr")]
+                combos = {"cvae+hrapr": (standardized_sum(signals, test), None)}
+                if len(set(frames["family"][~test])) >= 2:  # leave-one-axis-out needs two OOD axes
+                    combos["cvae+hrapr-learned"] = cross_fitted_logistic(signals, frames["family"], seed=seed)
+                for key, (u, w) in combos.items():
+                    comb = Prediction(preds["cvae"].point, torch.from_numpy(u).float(), preds["cvae"].samples)
+                    run["methods"][key] = _evaluate(comb, frames, cfg, "cvae", scene, family in AMBIGUOUS)
+                    if w is not None:
+                        run["methods"][key]["weights_cvae_hrapr_bias"] = [float(x) for x in w]
+                    logger.info("%s seed %d %s: AUROC pooled %.2f", family, seed, key, run["methods"][key]["auroc_pooled"])
+            if cfg.store_frames:  # per-frame values, for analyses after the fact
+                run["frames"] = {"family": frames["family"].tolist(), "level": np.asarray(frames["level"]).tolist(),
+                                 "uncertainty": {k: p.uncertainty.double().numpy().tolist() for k, p in preds.items()}}
             run["seconds"] = time.perf_counter() - t0
             runs.append(run)
             if cfg.numbing and numbing is None:

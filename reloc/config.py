@@ -37,6 +37,18 @@ class ModelConfig:
     bounded_translation: squash decoded normalised translations into [0, 1] with a sigmoid so that the
         decoder cannot extrapolate far outside the mapped region [ours; off = paper].
     dropout: dropout rate in the MLPs (0 for the CVAE; used by the BPN baseline).
+    z_fourier_features, z_fourier_scale: the decoder also sees sin/cos of this many random projections
+        of z (frequencies ~ N(0, scale^2)), periodic features for a repetitive scene [ours; 0 = paper].
+    noise_model: "homoscedastic" (paper: one 6x6 covariance for all samples) or "heteroscedastic"
+        [ours]: the Cholesky factor is diag(exp(s(x))) L, with s a linear head on the image feature
+        (initialised to 0, bounded to +-3), so the noise grows or shrinks per image.
+    latent_components: C > 0 adds a discrete latent c in {0..C-1} (uniform prior, q(c | y) from the
+        encoder) beside z, fed to the decoder as a one-hot vector: a slot for the repeat index of a
+        repetitive scene [ours; 0 = paper]. Training and the likelihood sum over c exactly.
+    component_init_scale: the decoder's first-layer (and skip) weights of the one-hot inputs are
+        multiplied by this at initialisation, so that the components start apart [ours]. At 1 the
+        continuous z takes the mode identity first and c stays unused (toy: 2 of 3 seeds); at 5 c
+        takes it in every seed (tests/reloc/test_model_options.py).
     """
 
     backbone: str = "resnet18"
@@ -59,9 +71,19 @@ class ModelConfig:
     dropout: float = 0.0
     z_fourier_features: int = 0
     z_fourier_scale: float = 1.0
+    noise_model: str = "homoscedastic"
+    latent_components: int = 0
+    component_init_scale: float = 5.0
 
     def __post_init__(self) -> None:
         from reloc.backbones import BACKBONES
+
+        if self.noise_model not in ("homoscedastic", "heteroscedastic"):
+            raise ValueError(f"noise_model must be 'homoscedastic' or 'heteroscedastic', got {self.noise_model!r}")
+        if self.latent_components < 0 or self.latent_components == 1:
+            raise ValueError(f"latent_components must be 0 (off) or >= 2, got {self.latent_components}")
+        if self.z_fourier_features < 0:
+            raise ValueError(f"z_fourier_features must be >= 0, got {self.z_fourier_features}")
 
         if self.backbone not in BACKBONES:
             raise ValueError(f"unknown backbone {self.backbone!r}; choose one of {sorted(BACKBONES)}")

@@ -2,7 +2,9 @@
 
 * ELBO terms (reconstruction log-likelihood, KL) and the KL of each latent dimension's marginal;
 * active latent dimensions (variance over poses of the posterior mean, Burda et al.: > 0.01);
-* the learned noise sigma per dof (tx, ty, tz in metres; rx, ry, rz in radians);
+* the learned noise sigma per dof (tx, ty, tz in metres; rx, ry, rz in radians; median over images
+  for input-dependent noise);
+* with a discrete latent: its KL to the uniform prior and the number of values q(c|y) uses;
 * decoder z-sensitivity: how far decoded poses move when z ~ N(0, I) replaces z = 0 (metres, degrees).
 
 A collapsed CVAE (KL ~ 0, decoder ignores z) has a constant epistemic score; :func:`check_collapse`
@@ -12,12 +14,13 @@ warns with :class:`LatentCollapseWarning`.
 from __future__ import annotations
 
 import logging
+import math
 import warnings
 
 import torch
 
 from reloc.geometry import rotation_error_deg, translation_error
-from reloc.noise import DOF_NAMES
+from reloc.noise import DOF_NAMES, HeteroscedasticNoise
 
 logger = logging.getLogger(__name__)
 
@@ -32,19 +35,32 @@ class LatentCollapseWarning(UserWarning):
 def latent_diagnostics(model, features: torch.Tensor, world_from_cam: torch.Tensor, *, n_z: int = 16,
                        generator: torch.Generator | None = None) -> dict:
     """features: (B, F) normalised, world_from_cam: (B, 4, 4) -> dict of floats / lists."""
-    from reloc.model import randn
-
-    q = model.encode(world_from_cam.to(features), features)
+    q, logits = model.encode_full(world_from_cam.to(features), features)
     kl = q.kl_to_standard_normal()
     kl_dim = q.marginal_kl_per_dim().mean(0)
     mu_var = q.mu.var(0) if q.mu.shape[0] > 1 else torch.zeros_like(q.mu[0])
-    z = randn((features.shape[0], n_z, model.config.latent_dim), like=features, generator=generator)
+    extra = {}
+    if logits is not None:  # discrete latent: its KL to the uniform prior and how many values are used
+        C = logits.shape[-1]
+        log_qc = torch.log_softmax(logits, -1)
+        kl_c = (log_qc.exp() * (log_qc + math.log(C))).sum(-1)
+        kl = kl + kl_c
+        confident = log_qc.exp().max(-1)
+        used = torch.bincount(confident.indices[confident.values > 0.75], minlength=C)
+        extra = {"kl_discrete": float(kl_c.mean()),  # values of c that q(c|y) picks (q > 0.75) for >= 1 % of poses
+                 "components_used": int((used >= max(1, 0.01 * logits.shape[0])).sum())}
+    z = model.sample_latent((features.shape[0], n_z), like=features, generator=generator)
     cache = model.decoder.precompute(features)
     y_z = model.decode(features, z, cache)
-    y_0 = model.decode(features, torch.zeros_like(z[:, :1]), cache)
+    z0 = torch.zeros_like(z[:, :1])  # z = 0 (and c = 0 with a discrete latent)
+    if logits is not None:
+        z0[..., model.config.latent_dim] = 1.0
+    y_0 = model.decode(features, z0, cache)
     sens_m = translation_error(y_z, y_0.expand_as(y_z)).mean()
     sens_deg = rotation_error_deg(y_z, y_0.expand_as(y_z)).mean()
     sigma = model.noise.sigma_per_dof()
+    if isinstance(model.noise, HeteroscedasticNoise):  # the median over the images of their own sigma
+        sigma = model.noise.sigma_per_dof(features).median(0).values
     return {
         "kl": float(kl.mean()),
         "kl_per_dim": [float(v) for v in kl_dim],
@@ -53,6 +69,7 @@ def latent_diagnostics(model, features: torch.Tensor, world_from_cam: torch.Tens
         "sigma": {n: float(s) for n, s in zip(DOF_NAMES, sigma)},
         "z_sensitivity_m": float(sens_m),
         "z_sensitivity_deg": float(sens_deg),
+        **extra,
     }
 
 

@@ -7,6 +7,12 @@
 Sampling (aleatoric): y_hat_i = f(z_i, x), z_i ~ N(0, I).
 Epistemic score: mean_i log p(y_hat_i | x), each term importance-sampled with q(z | y_hat_i) (Eq. 3).
 
+Options beside the paper's model [ours]: ``noise_model="heteroscedastic"`` (Sigma depends on x,
+see :class:`reloc.noise.HeteroscedasticNoise`) and ``latent_components=C`` (a discrete latent c with
+a uniform prior next to z; the decoder sees concat(z, one_hot(c)); the ELBO and the likelihood sum
+over the C values of c exactly, so only z is importance-sampled). The decoder's latent input is
+then (..., D + C): :meth:`CVAE.sample_latent` draws it from the prior.
+
 ``images`` are uint8 (B, H, W, 3) arrays/tensors or float tensors (B, 3, H, W) in [0, 1]; every
 method also takes ``features=`` (the output of :meth:`CVAE.features`) to skip the backbone. All
 randomness goes through an optional ``torch.Generator`` (same seed -> identical numbers). Call
@@ -29,7 +35,7 @@ from reloc.config import ModelConfig
 from reloc.geometry import make_pose, matrix_to_rotation_6d, rotation_6d_to_matrix
 from reloc.latent import GaussianPosterior, num_posterior_params, posterior_from_params, standard_normal_log_prob
 from reloc.networks import ResidualMLP
-from reloc.noise import CholeskyNoise, se3_residual
+from reloc.noise import CholeskyNoise, HeteroscedasticNoise, se3_residual
 from reloc.normalization import TranslationNormalizer
 
 __all__ = ["CVAE", "init_backbone_features", "prepare_images", "randn"]
@@ -120,19 +126,27 @@ class CVAE(nn.Module):
         super().__init__()
         self.config = config = config or ModelConfig()
         feat_dim = init_backbone_features(self, config, channels_last=True)  # ~15% faster convolutions on CPU
-        D = config.latent_dim
+        D, C = config.latent_dim, config.latent_components
         enc_in = 9 + (feat_dim if config.encoder_uses_image else 0)
-        self.encoder = ResidualMLP(enc_in, num_posterior_params(D), config.encoder_width, config.num_layers,
+        self.encoder = ResidualMLP(enc_in, num_posterior_params(D) + C, config.encoder_width, config.num_layers,
                                    config.skip_layer, config.leaky_slope)
         if config.z_fourier_features > 0:
             g = torch.Generator().manual_seed(config.backbone_seed + 7919)
             self.register_buffer("z_freqs", config.z_fourier_scale * torch.randn(config.z_fourier_features, D, generator=g))
         else:
             self.z_freqs = None
-        z_in = D + 2 * config.z_fourier_features
+        z_in = D + 2 * config.z_fourier_features + C
         self.decoder = ResidualMLP(feat_dim + z_in, 9, config.hidden_dim, config.num_layers, config.skip_layer,
                                    config.leaky_slope, config.dropout)
-        self.noise = CholeskyNoise(6, config.noise_init_sigma)
+        if C:  # break the symmetry between the components: each c starts decoding to a different pose
+            with torch.no_grad():
+                self.decoder.layers[0].weight[:, -C:] *= config.component_init_scale
+                if self.decoder.skip is not None:
+                    self.decoder.skip.weight[:, -C:] *= config.component_init_scale
+        if config.noise_model == "heteroscedastic":
+            self.noise = HeteroscedasticNoise(feat_dim, 6, config.noise_init_sigma)
+        else:
+            self.noise = CholeskyNoise(6, config.noise_init_sigma)
         # start the posterior near the prior (log-variance 0) and decoded poses near the data (see fit_data_stats)
         nn.init.zeros_(self.encoder.out.bias)
 
@@ -218,28 +232,69 @@ class CVAE(nn.Module):
             t_norm = torch.sigmoid(t_norm)
         return make_pose(rotation_6d_to_matrix(out[..., 3:]), self.normalizer.denormalize(t_norm))
 
-    def encode(self, world_from_cam: torch.Tensor, features: torch.Tensor | None = None) -> GaussianPosterior:
-        """q(z | y [, x]). world_from_cam: (B, P, 4, 4) or (B, 4, 4); features: (B, F)."""
+    def encode_full(self, world_from_cam: torch.Tensor,
+                    features: torch.Tensor | None = None) -> tuple[GaussianPosterior, torch.Tensor | None]:
+        """q(z | y [, x]) and the logits (..., C) of q(c | y [, x]) (None without a discrete latent)."""
         v = self.pose_to_input(world_from_cam.to(self.device, torch.float32))
         if self.config.encoder_uses_image:
             if features is None:
                 raise ValueError("this CVAE's encoder is conditioned on the image: pass features")
             f = features if v.dim() == 2 else features[:, None, :].expand(*v.shape[:-1], features.shape[-1])
             v = torch.cat([v, f], dim=-1)
-        return posterior_from_params(self.encoder(v), self.config.latent_dim, self.config.logvar_range)
+        out = self.encoder(v)
+        C = self.config.latent_components
+        params, logits = (out[..., :-C], out[..., -C:]) if C else (out, None)
+        return posterior_from_params(params, self.config.latent_dim, self.config.logvar_range), logits
+
+    def encode(self, world_from_cam: torch.Tensor, features: torch.Tensor | None = None) -> GaussianPosterior:
+        """q(z | y [, x]). world_from_cam: (B, P, 4, 4) or (B, 4, 4); features: (B, F)."""
+        return self.encode_full(world_from_cam, features)[0]
+
+    @property
+    def decoder_latent_dim(self) -> int:
+        """Size of the latent the decoder takes: D (+ C one-hot entries with a discrete latent)."""
+        return self.config.latent_dim + self.config.latent_components
+
+    def sample_latent(self, shape: tuple[int, ...], *, like: torch.Tensor,
+                      generator: torch.Generator | None = None) -> torch.Tensor:
+        """Prior draws of the decoder's latent: z ~ N(0, I) (..., D) [, one_hot(c), c ~ U{0..C-1}]. -> (*shape, D [+ C])."""
+        z = randn((*shape, self.config.latent_dim), like=like, generator=generator)
+        C = self.config.latent_components
+        if not C:
+            return z
+        u = torch.rand(shape, dtype=like.dtype, device=like.device if generator is None else generator.device,
+                       generator=generator).to(like.device)
+        c = (u * C).long().clamp_max(C - 1)
+        return torch.cat([z, F.one_hot(c, C).to(z.dtype)], dim=-1)
+
+    def _with_components(self, z: torch.Tensor) -> torch.Tensor:
+        """z (..., S, D) -> every (z, c) pair (..., C * S, D + C), c-major (no-op without a discrete latent)."""
+        C = self.config.latent_components
+        if not C:
+            return z
+        S = z.shape[-2]
+        onehot = torch.eye(C, dtype=z.dtype, device=z.device)[:, None, :].expand(C, S, C)
+        zc = torch.cat([z[..., None, :, :].expand(*z.shape[:-2], C, S, z.shape[-1]),
+                        onehot.expand(*z.shape[:-2], C, S, C)], dim=-1)
+        return zc.reshape(*z.shape[:-2], C * S, z.shape[-1] + C)
 
     def decode(self, features: torch.Tensor, z: torch.Tensor, cache=None) -> torch.Tensor:
-        """f(z, x). features: (B, F), z: (B, S, D) -> world_from_cam (B, S, 4, 4)."""
+        """f(z, x). features: (B, F), z: (B, S, D [+ C]) -> world_from_cam (B, S, 4, 4)."""
+        if z.shape[-1] != self.decoder_latent_dim:
+            raise ValueError(f"z must have shape (B, S, {self.decoder_latent_dim}), got {tuple(z.shape)}")
         if cache is None:
             cache = self.decoder.precompute(features)
         return self.output_to_pose(self.decoder.forward_cached(cache, self.decoder_latent(z)))
 
     def decoder_latent(self, z: torch.Tensor) -> torch.Tensor:
-        """What the decoder sees of z: z itself, or (z, sin, cos) Fourier features (z_fourier_features > 0)."""
+        """What the decoder sees of z: z itself, or (z, sin, cos) Fourier features (z_fourier_features > 0)
+        of its continuous part; a one-hot discrete part is passed through."""
         if self.z_freqs is None:
             return z
-        proj = 2 * math.pi * z @ self.z_freqs.T.to(z.dtype)
-        return torch.cat([z, torch.sin(proj), torch.cos(proj)], dim=-1)
+        D = self.config.latent_dim
+        zc, rest = z[..., :D], z[..., D:]
+        proj = 2 * math.pi * zc @ self.z_freqs.T.to(z.dtype)
+        return torch.cat([zc, torch.sin(proj), torch.cos(proj), rest], dim=-1)
 
     # ------------------------------------------------------------------------------------------
     # objective
@@ -249,14 +304,23 @@ class CVAE(nn.Module):
         """Per-pair ELBO terms: recon = E_q[log p(y|z,x)] (K-sample MC), kl = KL(q || N(0, I)).
 
         features: (B, F), world_from_cam: (B, 4, 4). Returns dict of (B,) tensors plus the posterior.
+        With a discrete latent, recon = sum_c q(c|y) E_q(z|y)[log p(y|z,c,x)] (exact in c) and kl adds
+        KL(q(c|y) || U{C}) ("kl_discrete").
         """
-        q = self.encode(world_from_cam, features)
+        q, logits = self.encode_full(world_from_cam, features)
         eps = randn((features.shape[0], mc_samples, self.config.latent_dim), like=features, generator=generator)
         z = q.rsample(eps)  # (B, K, D), reparametrised
-        y_hat = self.decode(features, z)
-        xi = se3_residual(y_hat, world_from_cam.to(y_hat)[:, None])  # Lie-algebra error, (B, K, 6)
-        log_lik = self.noise.log_prob(xi)  # (B, K)
-        return {"recon": log_lik.mean(-1), "kl": q.kl_to_standard_normal(), "posterior": q}
+        y_hat = self.decode(features, self._with_components(z))  # (B, [C *] K, 4, 4)
+        xi = se3_residual(y_hat, world_from_cam.to(y_hat)[:, None])  # Lie-algebra error, (B, [C *] K, 6)
+        log_lik = self.noise.log_prob(xi, features)  # (B, [C *] K)
+        kl = q.kl_to_standard_normal()
+        if logits is None:
+            return {"recon": log_lik.mean(-1), "kl": kl, "posterior": q}
+        C = self.config.latent_components
+        log_qc = torch.log_softmax(logits, -1)  # (B, C)
+        recon = (log_qc.exp() * log_lik.reshape(-1, C, mc_samples).mean(-1)).sum(-1)
+        kl_c = (log_qc.exp() * (log_qc + math.log(C))).sum(-1)
+        return {"recon": recon, "kl": kl + kl_c, "kl_discrete": kl_c, "posterior": q, "logits_c": logits}
 
     # ------------------------------------------------------------------------------------------
     # sampling and scoring API
@@ -268,8 +332,7 @@ class CVAE(nn.Module):
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
         feats = self._resolve_features(images, features)
-        z = randn((feats.shape[0], n, self.config.latent_dim), like=feats, generator=generator)
-        return self.decode(feats, z)
+        return self.decode(feats, self.sample_latent((feats.shape[0], n), like=feats, generator=generator))
 
     @torch.no_grad()
     def point_estimate(self, images: Any = None, *, features: torch.Tensor | None = None, n: int = 100,
@@ -288,6 +351,8 @@ class CVAE(nn.Module):
 
             log p(y|x) ~= logsumexp_j [log p(y|z_j,x) + log p(z_j) - log q(z_j|y)] - log M,  z_j ~ q(z|y)
 
+        With a discrete latent (C values, uniform prior) the sum over c is exact:
+        log p(y|x) ~= logsumexp_{c,j} [log p(y|z_j,c,x) + log p(z_j) - log q(z_j|y)] - log M - log C.
         world_from_cam: (B, 4, 4) -> (B,), or (B, P, 4, 4) -> (B, P) (P poses per image).
         """
         _check_poses(world_from_cam)
@@ -302,17 +367,20 @@ class CVAE(nn.Module):
             )
         y = y.to(self.device, torch.float32)
         B, P = y.shape[:2]
-        step = max(1, max_rows // (P * m))
+        C = max(1, self.config.latent_components)
+        step = max(1, max_rows // (P * m * C))
         out = []
         for b0 in range(0, B, step):
             f, yb = feats[b0 : b0 + step], y[b0 : b0 + step]
+            b = yb.shape[0]
             q = self.encode(yb, f)  # (b, P, D)
-            eps = randn((yb.shape[0], P, m, self.config.latent_dim), like=f, generator=generator)
+            eps = randn((b, P, m, self.config.latent_dim), like=f, generator=generator)
             z = q.rsample(eps)  # (b, P, M, D)
-            y_hat = self.decode(f, z.reshape(yb.shape[0], P * m, -1)).reshape(yb.shape[0], P, m, 4, 4)
-            log_lik = self.noise.log_prob(se3_residual(y_hat, yb[:, :, None]))  # (b, P, M)
-            log_w = log_lik + standard_normal_log_prob(z) - q.log_prob(z)
-            out.append(torch.logsumexp(log_w, dim=-1) - math.log(m))
+            zc = self._with_components(z)  # (b, P, C * M, D [+ C])
+            y_hat = self.decode(f, zc.reshape(b, P * C * m, -1)).reshape(b, P, C, m, 4, 4)
+            log_lik = self.noise.log_prob(se3_residual(y_hat, yb[:, :, None, None]), f)  # (b, P, C, M)
+            log_w = log_lik + (standard_normal_log_prob(z) - q.log_prob(z))[:, :, None]
+            out.append(torch.logsumexp(log_w.flatten(-2), dim=-1) - math.log(m) - math.log(C))
         ll = torch.cat(out)
         return ll[:, 0] if single else ll
 

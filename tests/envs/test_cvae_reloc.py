@@ -207,3 +207,34 @@ def test_temporal_filtering_is_an_ema_of_the_uncertainty(tiny_checkpoint):
         assert env.observation_space.contains(obs)
     with pytest.raises(ValueError, match="uncertainty_ema"):
         make(tiny_checkpoint, uncertainty_ema=1.0)
+
+
+def test_sequence_uncertainty_scores_the_samples_carried_through_the_window(tiny_checkpoint):
+    import torch
+
+    env = CVAERelocEnv(checkpoint=tiny_checkpoint, n_samples=8, m_samples=512, uncertainty_window=3)
+    assert "uncertainty_sequence" in env.observation_space.spaces
+    obs, info = env.reset(seed=0, options={"start": "mapped"})
+    # one frame: the window holds only this frame, so it is the plain score
+    assert info["uncertainty_sequence"] == pytest.approx(info["uncertainty"], abs=1e-4)
+    frames = [(env._last["samples"], info["world_from_cam"], env.model.features(env._last["image"][None]))]
+    for a in (0, 4, 2):
+        obs, _, _, _, info = env.step(a)
+        assert env.observation_space.contains(obs)
+        frames.append((env._last["samples"], info["world_from_cam"], env.model.features(env._last["image"][None])))
+    assert len(env._history) == 2  # window 3 = this frame + the 2 before
+    # recompute the last value by hand: carry the samples to the two earlier frames and score them there
+    samples, T, _ = frames[-1]
+    ll_now = env._last["log_lik"]
+    g_terms = []
+    for s_tau, T_tau, f_tau in frames[-3:-1]:
+        carried = torch.as_tensor(samples).float() @ torch.as_tensor(np.linalg.inv(T) @ T_tau).float()
+        g_terms.append(env.model.log_likelihood(carried[None], m=512, features=f_tau,
+                                                generator=torch.Generator().manual_seed(0))[0].double().mean())
+    by_hand = -(float(np.mean(ll_now)) + sum(float(t) for t in g_terms)) / 3
+    assert info["uncertainty_sequence"] == pytest.approx(by_hand, abs=0.05)
+    obs, info = env.reset(seed=1)
+    assert len(env._history) == 1 and info["uncertainty_sequence"] == pytest.approx(info["uncertainty"], abs=1e-4)
+    for bad in (1, -2, 2.5, True):
+        with pytest.raises(ValueError, match="uncertainty_window"):
+            make(tiny_checkpoint, uncertainty_window=bad)

@@ -60,3 +60,40 @@ def test_config_validation_names_the_problem():
     with pytest.raises(ValueError, match="unknown preset"):
         get_preset("gpu-monster")
     assert ModelConfig.from_dict(ModelConfig().to_dict()) == ModelConfig()
+
+
+def test_heteroscedastic_noise_starts_homoscedastic_and_matches_torch_per_image():
+    from reloc.noise import HeteroscedasticNoise
+
+    g = torch.Generator().manual_seed(2)
+    noise = HeteroscedasticNoise(feature_dim=5, dim=6, init_sigma=0.3)
+    base = CholeskyNoise(6, 0.3)
+    with torch.no_grad():
+        noise.offdiag.normal_(0, 0.1, generator=g)
+        base.offdiag.copy_(noise.offdiag)
+    feats, xi = torch.randn(4, 5, generator=g), torch.randn(4, 3, 6, generator=g)
+    assert torch.allclose(noise.log_prob(xi, feats), base.log_prob(xi), atol=1e-5)  # zero head = the paper's model
+    with torch.no_grad():
+        noise.head.weight.normal_(0, 0.5, generator=g)
+    s = noise.log_scale(feats)
+    assert s.abs().max() > 0.1 and s.abs().max() < noise.max_log_scale
+    for b in range(4):
+        L_b = torch.diag(torch.exp(s[b])) @ noise.cholesky()
+        ref = torch.distributions.MultivariateNormal(torch.zeros(6), scale_tril=L_b.detach())
+        assert torch.allclose(noise.log_prob(xi, feats)[b], ref.log_prob(xi[b]), atol=1e-4)
+        assert torch.allclose(noise.sigma_per_dof(feats)[b], torch.sqrt(torch.diagonal(L_b @ L_b.T)), atol=1e-5)
+    with pytest.raises(ValueError, match="needs the image features"):
+        noise.log_prob(xi)
+    with pytest.raises(ValueError, match=r"features must have shape \(4, F\)"):
+        noise.log_prob(xi, feats[:3])
+
+
+def test_model_option_validation_names_the_problem():
+    from reloc.config import ModelConfig
+
+    with pytest.raises(ValueError, match="noise_model"):
+        ModelConfig(noise_model="gaussian")
+    with pytest.raises(ValueError, match="latent_components"):
+        ModelConfig(latent_components=1)
+    with pytest.raises(ValueError, match="z_fourier_features"):
+        ModelConfig(z_fourier_features=-2)

@@ -1,12 +1,16 @@
-"""Properties of the CVAE, its sampling and its importance-sampled likelihood (tiny models)."""
+"""Properties of the CVAE, its sampling and its importance-sampled likelihood (tiny models), and of
+its options beside the paper's model (discrete latent component, input-dependent noise)."""
 
 import math
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from reloc import CVAE, ModelConfig, TrainConfig
+from reloc import CVAE, ModelConfig, TrainConfig, load_checkpoint
+from reloc.diagnostics import latent_diagnostics
 from reloc.geometry import make_pose, se3_exp, translation_error
 from reloc.noise import se3_residual
 from reloc.train import train_cvae
@@ -112,13 +116,18 @@ def test_decoder_ignoring_z_gives_closed_form_gaussian(gen):
 @pytest.fixture(scope="module")
 def bimodal():
     """One image feature, two poses 4 m apart (ambiguity); trained CVAE."""
-    m = tiny_model(0, feature_norm=False)
+    return train_two_pose_toy(tiny_model(0, feature_norm=False), iterations=800, mc_samples=8)
+
+
+def train_two_pose_toy(m: CVAE, iterations: int, mc_samples: int, seed: int = 0):
+    """Train ``m`` on one image feature with two poses 4 m apart. -> (m, feature (1, F), poses, result)."""
     N = 256
     poses = torch.eye(4).repeat(N, 1, 1)
     poses[1::2, 0, 3] = 4.0
     feat = torch.randn(1, m.feature_dim, generator=torch.Generator().manual_seed(0)).repeat(N, 1)
-    cfg = TrainConfig(iterations=800, batch_size=64, lr=3e-3, mc_samples=8, kl_warmup_iters=0, kl_ramp_iters=200,
-                      lr_schedule="cosine", cache_features=True, log_every=800, seed=0)
+    cfg = TrainConfig(iterations=iterations, batch_size=64, lr=3e-3, mc_samples=mc_samples, kl_warmup_iters=0,
+                      kl_ramp_iters=iterations // 4, lr_schedule="cosine", cache_features=True, log_every=iterations,
+                      seed=seed)
     result = train_cvae(m, poses, raw_features=feat, cfg=cfg, progress=False)
     return m, feat[:1], poses, result
 
@@ -214,3 +223,110 @@ def test_free_bits_keep_the_latent_in_use():
     m, raw, result = _train_toy(0, ambiguous=False, free_bits=2.0)
     assert result.final["kl"] > 0.2
     assert not result.collapsed
+
+
+# ----------------------------------------------------------------------------------------------
+# options beside the paper's model: a discrete latent component and input-dependent noise
+
+
+def test_discrete_latent_shapes_and_prior_draws(gen):
+    m, f, poses = fitted_model(latent_components=4)
+    lat = m.sample_latent((3, 500), like=f, generator=gen)
+    assert lat.shape == (3, 500, 6)
+    onehot = lat[..., 2:]
+    assert torch.equal(onehot.sum(-1), torch.ones(3, 500))
+    share = onehot.mean((0, 1))
+    assert (share - 0.25).abs().max() < 0.05  # uniform prior over c
+    assert m.sample_poses(features=f[:3], n=5, generator=gen).shape == (3, 5, 4, 4)
+    assert m.log_likelihood(poses[:6].reshape(3, 2, 4, 4), features=f[:3], m=4, generator=gen).shape == (3, 2)
+    t = m.elbo_terms(f[:3], poses[:3], 5, gen)
+    assert t["recon"].shape == t["kl"].shape == t["kl_discrete"].shape == (3,)
+    assert (t["kl_discrete"] >= -1e-6).all() and (t["kl_discrete"] <= math.log(4) + 1e-5).all()
+    with pytest.raises(ValueError, match=r"z must have shape \(B, S, 6\)"):
+        m.decode(f[:2], torch.zeros(2, 3, 2))
+
+
+def test_discrete_likelihood_is_the_exact_mixture_over_c(gen):
+    """Decoder depends on c only and the encoder equals the prior: p(y|x) = (1/C) sum_c N(xi_c; 0, Sigma)
+    exactly, for every M (the sum over c is enumerated, only z is importance-sampled)."""
+    C = 3
+    m, f, poses = fitted_model(latent_components=C)
+    with torch.no_grad():
+        m.decoder.layers[0].weight[:, -(2 + C):-C] = 0  # ignore z, keep c
+        m.decoder.skip.weight[:, -(2 + C):-C] = 0
+        m.decoder.layers[0].weight[:, -C:].normal_(0, 2.0, generator=gen)
+        m.encoder.out.weight.zero_()
+        m.encoder.out.bias.zero_()
+    eye = torch.eye(C)
+    lat = torch.cat([torch.zeros(5, C, 2), eye.expand(5, C, C)], -1)
+    y_c = m.decode(f[:5], lat)  # (5, C, 4, 4)
+    L = m.noise.cholesky().detach()
+    mvn = torch.distributions.MultivariateNormal(torch.zeros(6), scale_tril=L)
+    logp_c = mvn.log_prob(se3_residual(y_c, poses[:5, None])).detach()  # (5, C)
+    exact = torch.logsumexp(logp_c, -1) - math.log(C)
+    assert (logp_c.max(-1).values - logp_c.min(-1).values).max() > 1.0  # the components do differ
+    for M in (1, 8):
+        ll = m.log_likelihood(poses[:5], features=f[:5], m=M, generator=gen)
+        assert torch.allclose(ll, exact, atol=1e-4), (M, ll, exact)
+
+
+def test_discrete_component_captures_the_two_modes():
+    """One image, two poses 4 m apart, a 1-d continuous latent and C = 2: q(c|y) separates the poses,
+    and decoding each c gives one pose (3 seeds)."""
+    for seed in range(3):
+        m = tiny_model(seed, feature_norm=False, latent_components=2, latent_dim=1)
+        m, feat, _, res = train_two_pose_toy(m, iterations=600, mc_samples=4, seed=seed)
+        assert res.final["components_used"] == 2, res.final
+        assert res.final["kl_discrete"] > 0.4, res.final  # ideal: log 2 = 0.69 nats
+        s = m.sample_poses(features=feat[:1], n=400, generator=torch.Generator().manual_seed(1))[0, :, 0, 3]
+        near_a, near_b = (s.abs() < 0.5).float().mean(), ((s - 4).abs() < 0.5).float().mean()
+        assert near_a > 0.25 and near_b > 0.25 and near_a + near_b > 0.8, (seed, near_a, near_b)
+
+
+def test_input_dependent_noise_learns_the_noise_level_of_each_image():
+    """Two image clusters, pose noise 0.05 m vs 0.5 m: the heteroscedastic model's per-image sigma_t
+    follows (ratio > 3); the homoscedastic model has one sigma for both."""
+    g = torch.Generator().manual_seed(0)
+    N = 512
+    with torch.random.fork_rng():
+        torch.manual_seed(0)
+        m = CVAE(TINY.replace(noise_model="heteroscedastic"))
+    cluster = torch.arange(N) % 2
+    feats = torch.randn(2, m.feature_dim, generator=g)[cluster] + 0.05 * torch.randn(N, m.feature_dim, generator=g)
+    level = torch.where(cluster == 0, 0.05, 0.5)[:, None]
+    xi = torch.cat([level * torch.randn(N, 3, generator=g), 0.02 * torch.randn(N, 3, generator=g)], -1)
+    poses = se3_exp(xi)
+    cfg = TrainConfig(iterations=500, batch_size=64, lr=3e-3, mc_samples=4, kl_warmup_iters=0, kl_ramp_iters=100,
+                      lr_schedule="cosine", cache_features=True, log_every=500, seed=0)
+    train_cvae(m, poses, raw_features=feats, cfg=cfg, progress=False)
+    f = m.normalize_features(feats[:2])
+    sig = m.noise.sigma_per_dof(f)[:, :3].mean(-1)
+    assert sig[1] / sig[0] > 3, sig
+    d = latent_diagnostics(m, m.normalize_features(feats[:64]), poses[:64])
+    assert set(d["sigma"]) == {"tx", "ty", "tz", "rx", "ry", "rz"}
+
+
+@pytest.mark.parametrize("kw", [{"latent_components": 3}, {"noise_model": "heteroscedastic"},
+                                {"latent_components": 3, "z_fourier_features": 4, "latent_dim": 3,
+                                 "noise_model": "heteroscedastic"}])
+def test_options_round_trip_through_a_checkpoint(kw, gen):
+    m, f, poses = fitted_model(**kw)
+    with torch.no_grad():
+        if kw.get("noise_model"):
+            m.noise.head.weight.normal_(0, 0.1, generator=gen)
+    score = m.epistemic_score(features=f[:4], n=6, m=6, generator=torch.Generator().manual_seed(5))
+    with tempfile.TemporaryDirectory() as d:
+        path = m.save(Path(d) / "m.pt")
+        m2 = load_checkpoint(path)
+    assert m2.config == m.config
+    again = m2.epistemic_score(features=f[:4], n=6, m=6, generator=torch.Generator().manual_seed(5))
+    assert torch.allclose(score, again, atol=1e-5)
+
+
+def test_discrete_component_without_symmetry_breaking_is_reported_unused():
+    """component_init_scale = 1: the continuous z takes the mode identity (seed 0) and the diagnostics
+    say c is unused (KL of c ~ 0, no component picked with q > 0.75)."""
+    m = tiny_model(0, feature_norm=False, latent_components=2, latent_dim=1, component_init_scale=1.0)
+    _, _, _, res = train_two_pose_toy(m, iterations=600, mc_samples=4)
+    assert res.final["kl_discrete"] < 0.05 and res.final["components_used"] == 0, res.final
+    assert res.final["kl"] > 0.5  # the continuous part carries it instead
