@@ -108,7 +108,9 @@ class CVAERelocEnv(gym.Env):
     camera's relative motion delta_tau = cam_now_from_cam_tau (exact odometry from the simulator,
     as an IMU / visual odometry would give), and scored under that frame's image. It is the
     per-frame likelihood of the trajectory hypothesis "the camera is at y_hat_i now and moved as
-    it did"; a model that knows the place is consistent across frames.
+    it did". Measured with the bundled model (``examples/temporal_filtering.py``): with the same
+    moves on and off the map it ranks OOD starts *below* mapped ones (AUROC 0.00-0.44), so it
+    tracks motion, not place; use ``uncertainty_smoothed`` as the temporal OOD signal.
 
     ## Rewards
 

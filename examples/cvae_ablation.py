@@ -1,6 +1,6 @@
 """Make the CVAE work, or show why not: options of the model and of its training, across seeds.
 
-    python examples/cvae_ablation.py [--seeds 0 1 2] [--out outputs/ablation] [--variants NAME ...]
+    python examples/cvae_ablation.py [--seeds 0 1 2] [--out outputs/ablation] [--group first|second|all] [--variants NAME ...]
 
 On the ambiguous corridor (the benchmark's data pipeline, 64 px), trains the CVAE with one option
 changed at a time against the ``cpu`` preset (free bits 2 nats): the paper's plain KL warm-up
@@ -8,7 +8,8 @@ changed at a time against the ``cpu`` preset (free bits 2 nats): the paper's pla
 features of z, a sigmoid-bounded translation output, K = 32 MC samples, 3x the iterations, the
 landmark corridor (unambiguous) for contrast, and (second group) input-dependent noise, a discrete
 latent component (C = 8, with free bits 2 and 0), the paper's sampling scale (K = 100, batch 128, at
-1x and 3x the iterations) and a fine-tuned (trainable) backbone. ``--variants`` runs a subset (names
+1x and 3x the iterations), a fine-tuned (trainable) backbone and the median instead of the mean
+of the samples' log-likelihoods (robustness to decoder extrapolation). ``--variants`` runs a subset (names
 or unique substrings). Reports per option, mean ± std over seeds:
 pooled OOD AUROC, AUROC per axis, rho(u, t-err), mode share, KL, z-sensitivity, #collapsed, and
 #scores > 1e3 (decoder extrapolation). Then the score estimator's spread vs N = M and its cost on
@@ -44,13 +45,19 @@ VARIANTS: dict[str, dict] = {
     "K = 100, batch 128": {"train": {"mc_samples": 100, "batch_size": 128}},
     "K = 100, batch 128, 3x iterations": {"train": {"mc_samples": 100, "batch_size": 128, "iterations_factor": 3}},
     "fine-tuned backbone": {"model": {"freeze_backbone": False}, "train": {"cache_features": False}},
+    "median over samples (robust score)": {"method": {"aggregate": "median"}},
 }
 
 
-def select_variants(patterns: list[str] | None) -> dict[str, dict]:
-    """The variants named by ``patterns`` (exact names or unique substrings); all when None/empty."""
+FIRST_GROUP = list(VARIANTS)[:10]  # the first study (docs/benchmark.md, "Ablation")
+GROUPS = {"first": FIRST_GROUP, "second": [n for n in VARIANTS if n not in FIRST_GROUP] + [FIRST_GROUP[0]],
+          "all": list(VARIANTS)}
+
+
+def select_variants(patterns: list[str] | None, group: str = "all") -> dict[str, dict]:
+    """The variants named by ``patterns`` (exact names or unique substrings); the ``group``'s when None/empty."""
     if not patterns:
-        return dict(VARIANTS)
+        return {n: VARIANTS[n] for n in GROUPS[group]}
     chosen = {}
     for pat in patterns:
         hits = [n for n in VARIANTS if n == pat] or [n for n in VARIANTS if pat in n]
@@ -79,7 +86,7 @@ def run_variant(name: str, spec: dict, seed: int, base) -> dict:
     tover = dict(spec.get("train", {}))
     iters = base.iterations * tover.pop("iterations_factor", 1)
     tcfg = preset.train.replace(iterations=iters, seed=seed, log_every=iters, **tover)
-    meth = make_method("cvae", n=base.n, m=base.m)
+    meth = make_method("cvae", n=base.n, m=base.m, **spec.get("method", {}))
     t0 = time.perf_counter()
     gen = torch.Generator().manual_seed(seed)
     if model_cfg.freeze_backbone:
@@ -130,7 +137,8 @@ def _ms(v):
     return mean_std(list(v))
 
 
-def main(seeds=(0, 1, 2), out="outputs/ablation", variants: list[str] | None = None, estimator: bool = True) -> Path:
+def main(seeds=(0, 1, 2), out="outputs/ablation", variants: list[str] | None = None, estimator: bool = True,
+         group: str = "all") -> Path:
     from reloc.benchmark import BenchmarkConfig
     from reloc.train import set_threads
 
@@ -140,7 +148,7 @@ def main(seeds=(0, 1, 2), out="outputs/ablation", variants: list[str] | None = N
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     results = {}
-    for name, spec in select_variants(variants).items():
+    for name, spec in select_variants(variants, group).items():
         results[name] = [run_variant(name, spec, s, base) for s in seeds]
         print(name, "AUROC pooled", _ms([r["auroc_pooled"] for r in results[name]]), flush=True)
     est = estimator_study() if estimator else []
@@ -177,6 +185,8 @@ if __name__ == "__main__":
     ap.add_argument("--seeds", nargs="*", type=int, default=[0, 1, 2])
     ap.add_argument("--out", default="outputs/ablation")
     ap.add_argument("--variants", nargs="*", help="run only these variants (names or unique substrings)")
+    ap.add_argument("--group", choices=sorted(GROUPS), default="all",
+                    help="first = the original 10 variants, second = the options added after (+ the preset for reference)")
     ap.add_argument("--no-estimator", action="store_true", help="skip the N/M estimator study")
     a = ap.parse_args()
-    main(tuple(a.seeds), a.out, a.variants, not a.no_estimator)
+    main(tuple(a.seeds), a.out, a.variants, not a.no_estimator, a.group)

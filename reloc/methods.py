@@ -282,19 +282,23 @@ class UncertaintyMethod:
 class CVAEMethod(UncertaintyMethod):
     """The paper's CVAE (reloc.model.CVAE): uncertainty = -epistemic score with N generated poses and
     M importance samples each (paper: N = M = 100; smaller values for interactive use); the point is
-    the medoid of the ``n_samples`` decoder samples (the score's own samples when ``n_samples == n``)."""
+    the medoid of the ``n_samples`` decoder samples (the score's own samples when ``n_samples == n``).
+    ``aggregate="median"`` [ours]: median instead of mean of the samples' log-likelihoods."""
 
     name = "cvae"
     model_kind = "cvae"
 
-    def __init__(self, *, n: int = 100, m: int = 100, max_rows: int = 65536, batch_size: int = 64) -> None:
+    def __init__(self, *, n: int = 100, m: int = 100, max_rows: int = 65536, batch_size: int = 64,
+                 aggregate: str = "mean") -> None:
         super().__init__(batch_size=batch_size)
         if n < 1 or m < 1:
             raise ValueError(f"n and m must be >= 1, got {n}, {m}")
-        self.n, self.m, self.max_rows = n, m, max_rows
+        if aggregate not in ("mean", "median"):
+            raise ValueError(f"aggregate must be 'mean' (paper) or 'median', got {aggregate!r}")
+        self.n, self.m, self.max_rows, self.aggregate = n, m, max_rows, aggregate
 
     def options(self) -> dict[str, Any]:
-        return {**super().options(), "n": self.n, "m": self.m, "max_rows": self.max_rows}
+        return {**super().options(), "n": self.n, "m": self.m, "max_rows": self.max_rows, "aggregate": self.aggregate}
 
     def _build(self, model_cfg):
         from reloc.model import CVAE
@@ -311,7 +315,8 @@ class CVAEMethod(UncertaintyMethod):
 
         feats = self._features(images, raw_features)
         score, samples, _ = self.model.epistemic_score(n=self.n, m=self.m, features=feats, generator=generator,
-                                                       return_samples=True, max_rows=self.max_rows)
+                                                       return_samples=True, max_rows=self.max_rows,
+                                                       aggregate=self.aggregate)
         if n_samples != self.n:
             samples = self.model.sample_poses(n=n_samples, features=feats, generator=generator)
         return Prediction(medoid_pose(samples), -score, samples, {"score": score})

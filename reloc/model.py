@@ -387,16 +387,20 @@ class CVAE(nn.Module):
     @torch.no_grad()
     def epistemic_score(self, images: Any = None, n: int = 100, m: int = 100, *,
                         features: torch.Tensor | None = None, generator: torch.Generator | None = None,
-                        return_samples: bool = False, max_rows: int = 65536):
+                        return_samples: bool = False, max_rows: int = 65536, aggregate: str = "mean"):
         """score(x) = mean_i log p(y_hat_i | x), y_hat_i ~ p(y | x) (the model's own samples). -> (B,).
 
         Higher = more certain; epistemic uncertainty = -score. With ``return_samples`` also returns
-        the (B, n, 4, 4) samples and their (B, n) log-likelihoods.
+        the (B, n, 4, 4) samples and their (B, n) log-likelihoods. ``aggregate="median"`` [ours]
+        takes the median over the samples instead of the mean (the paper's): a few extrapolated
+        samples with log-likelihoods of -1e3 and below then no longer decide the score.
         """
+        if aggregate not in ("mean", "median"):
+            raise ValueError(f"aggregate must be 'mean' or 'median', got {aggregate!r}")
         feats = self._resolve_features(images, features)
         samples = self.sample_poses(n=n, features=feats, generator=generator)
         ll = self.log_likelihood(samples, m=m, features=feats, generator=generator, max_rows=max_rows)
-        score = ll.mean(-1)
+        score = ll.mean(-1) if aggregate == "mean" else ll.median(-1).values
         if return_samples:
             return score, samples, ll
         return score

@@ -330,3 +330,14 @@ def test_discrete_component_without_symmetry_breaking_is_reported_unused():
     _, _, _, res = train_two_pose_toy(m, iterations=600, mc_samples=4)
     assert res.final["kl_discrete"] < 0.05 and res.final["components_used"] == 0, res.final
     assert res.final["kl"] > 0.5  # the continuous part carries it instead
+
+
+def test_median_aggregate_is_the_median_of_the_samples_log_likelihoods():
+    m, f, _ = fitted_model()
+    g = lambda: torch.Generator().manual_seed(4)  # noqa: E731
+    mean, samples, ll = m.epistemic_score(features=f[:3], n=9, m=5, generator=g(), return_samples=True)
+    med = m.epistemic_score(features=f[:3], n=9, m=5, generator=g(), aggregate="median")
+    assert torch.allclose(mean, ll.mean(-1)) and torch.allclose(med, ll.median(-1).values)
+    assert not torch.allclose(mean, med)
+    with pytest.raises(ValueError, match="aggregate"):
+        m.epistemic_score(features=f[:1], n=2, m=2, aggregate="max")
