@@ -449,7 +449,8 @@ def main(cfg: BenchmarkConfig, progress: bool = True) -> Path:
                     logger.info("%s seed %d %s: AUROC pooled %.2f", family, seed, key, run["methods"][key]["auroc_pooled"])
             if cfg.store_frames:  # per-frame values, for analyses after the fact
                 run["frames"] = {"family": frames["family"].tolist(), "level": np.asarray(frames["level"]).tolist(),
-                                 "uncertainty": {k: p.uncertainty.double().numpy().tolist() for k, p in preds.items()}}
+                                 "uncertainty": {k: [x if math.isfinite(x) else None for x in p.uncertainty.double().tolist()]
+                                                 for k, p in preds.items()}}  # non-finite -> null (valid JSON)
             run["seconds"] = time.perf_counter() - t0
             runs.append(run)
             if cfg.numbing and numbing is None:

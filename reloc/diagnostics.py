@@ -14,7 +14,6 @@ warns with :class:`LatentCollapseWarning`.
 from __future__ import annotations
 
 import logging
-import math
 import warnings
 
 import torch
@@ -35,6 +34,8 @@ class LatentCollapseWarning(UserWarning):
 def latent_diagnostics(model, features: torch.Tensor, world_from_cam: torch.Tensor, *, n_z: int = 16,
                        generator: torch.Generator | None = None) -> dict:
     """features: (B, F) normalised, world_from_cam: (B, 4, 4) -> dict of floats / lists."""
+    from reloc.model import discrete_kl_to_uniform
+
     q, logits = model.encode_full(world_from_cam.to(features), features)
     kl = q.kl_to_standard_normal()
     kl_dim = q.marginal_kl_per_dim().mean(0)
@@ -42,10 +43,9 @@ def latent_diagnostics(model, features: torch.Tensor, world_from_cam: torch.Tens
     extra = {}
     if logits is not None:  # discrete latent: its KL to the uniform prior and how many values are used
         C = logits.shape[-1]
-        log_qc = torch.log_softmax(logits, -1)
-        kl_c = (log_qc.exp() * (log_qc + math.log(C))).sum(-1)
+        kl_c = discrete_kl_to_uniform(logits)
         kl = kl + kl_c
-        confident = log_qc.exp().max(-1)
+        confident = torch.softmax(logits, -1).max(-1)
         used = torch.bincount(confident.indices[confident.values > 0.75], minlength=C)
         extra = {"kl_discrete": float(kl_c.mean()),  # values of c that q(c|y) picks (q > 0.75) for >= 1 % of poses
                  "components_used": int((used >= max(1, 0.01 * logits.shape[0])).sum())}

@@ -38,7 +38,7 @@ from reloc.networks import ResidualMLP
 from reloc.noise import CholeskyNoise, HeteroscedasticNoise, se3_residual
 from reloc.normalization import TranslationNormalizer
 
-__all__ = ["CVAE", "init_backbone_features", "prepare_images", "randn"]
+__all__ = ["CVAE", "discrete_kl_to_uniform", "init_backbone_features", "prepare_images", "rand", "randn"]
 
 
 def randn(shape: tuple[int, ...], *, like: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
@@ -47,6 +47,19 @@ def randn(shape: tuple[int, ...], *, like: torch.Tensor, generator: torch.Genera
         return torch.randn(shape, dtype=like.dtype, device=like.device)
     out = torch.randn(shape, dtype=like.dtype, device=generator.device, generator=generator)
     return out.to(like.device)
+
+
+def rand(shape: tuple[int, ...], *, like: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
+    """Uniform [0, 1) draws with the dtype/device of ``like`` from ``generator`` (any device)."""
+    if generator is None:
+        return torch.rand(shape, dtype=like.dtype, device=like.device)
+    return torch.rand(shape, dtype=like.dtype, device=generator.device, generator=generator).to(like.device)
+
+
+def discrete_kl_to_uniform(logits: torch.Tensor) -> torch.Tensor:
+    """KL(q(c) || U{C}) = sum_c q log(C q) for logits (..., C) of q. -> (...)."""
+    log_q = torch.log_softmax(logits, -1)
+    return (log_q.exp() * (log_q + math.log(logits.shape[-1]))).sum(-1)
 
 
 def prepare_images(images: Any, image_size: int, resize_shorter: int, device: torch.device) -> torch.Tensor:
@@ -262,9 +275,7 @@ class CVAE(nn.Module):
         C = self.config.latent_components
         if not C:
             return z
-        u = torch.rand(shape, dtype=like.dtype, device=like.device if generator is None else generator.device,
-                       generator=generator).to(like.device)
-        c = (u * C).long().clamp_max(C - 1)
+        c = (rand(shape, like=like, generator=generator) * C).long().clamp_max(C - 1)
         return torch.cat([z, F.one_hot(c, C).to(z.dtype)], dim=-1)
 
     def _with_components(self, z: torch.Tensor) -> torch.Tensor:
@@ -317,9 +328,9 @@ class CVAE(nn.Module):
         if logits is None:
             return {"recon": log_lik.mean(-1), "kl": kl, "posterior": q}
         C = self.config.latent_components
-        log_qc = torch.log_softmax(logits, -1)  # (B, C)
-        recon = (log_qc.exp() * log_lik.reshape(-1, C, mc_samples).mean(-1)).sum(-1)
-        kl_c = (log_qc.exp() * (log_qc + math.log(C))).sum(-1)
+        q_c = torch.softmax(logits, -1)  # (B, C)
+        recon = (q_c * log_lik.reshape(-1, C, mc_samples).mean(-1)).sum(-1)
+        kl_c = discrete_kl_to_uniform(logits)
         return {"recon": recon, "kl": kl + kl_c, "kl_discrete": kl_c, "posterior": q, "logits_c": logits}
 
     # ------------------------------------------------------------------------------------------
