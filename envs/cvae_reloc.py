@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import collections
-import json
 import logging
 import math
 import numbers
@@ -23,8 +22,16 @@ __all__ = ["CVAERelocEnv", "BUNDLED_CHECKPOINT", "bundled_checkpoint_path", "REW
 
 BUNDLED_CHECKPOINT = "corridor_cvae.pt"
 REWARD_VARIANTS = ("confident_correct", "uncertainty", "error")
-ACTION_MEANINGS = ("forward", "backward", "strafe_left", "strafe_right", "turn_left", "turn_right", "look_up",
-                   "look_down")
+ACTION_MEANINGS = (
+    "forward",
+    "backward",
+    "strafe_left",
+    "strafe_right",
+    "turn_left",
+    "turn_right",
+    "look_up",
+    "look_down",
+)
 UNCERTAINTY_BOUNDS = (-1.0e3, 1.0e5)
 START_MODES = ("ood", "mapped", "random")
 
@@ -206,7 +213,9 @@ class CVAERelocEnv(gym.Env):
         scene_meta = meta.get("scene_config") or {}
         self.scene_family = scene_family or scene_meta.get("family", "corridor")
         if scene_params is None:
-            scene_params = scene_meta.get("params", {}) if self.scene_family == scene_meta.get("family", "corridor") else {}
+            scene_params = (
+                scene_meta.get("params", {}) if self.scene_family == scene_meta.get("family", "corridor") else {}
+            )
         self.scene_params = dict(scene_params)
         self.scene_seed = int(scene_seed if scene_seed is not None else scene_meta.get("seed", 0))
         self.lighting = lighting or scene_meta.get("lighting", "default")
@@ -221,15 +230,20 @@ class CVAERelocEnv(gym.Env):
         self.pitch_step = math.radians(pitch_step_deg)
         self.success_t_m, self.success_r_deg = float(success_t_m), float(success_r_deg)
         ref = meta.get("uncertainty_reference", {}) or {}
-        self.confident_uncertainty = float(confident_uncertainty if confident_uncertainty is not None
-                                           else ref.get("p90_mapped", math.inf))
+        self.confident_uncertainty = float(
+            confident_uncertainty if confident_uncertainty is not None else ref.get("p90_mapped", math.inf)
+        )
         self.uncertainty_gain, self.step_cost, self.success_bonus = uncertainty_gain, step_cost, success_bonus
         if not 0.0 <= uncertainty_ema < 1.0:
             raise ValueError(f"uncertainty_ema must be in [0, 1), got {uncertainty_ema}")
         self.uncertainty_ema = float(uncertainty_ema)
         self._smoothed: float | None = None
-        if isinstance(uncertainty_window, bool) or not isinstance(uncertainty_window, (int, np.integer)) \
-                or uncertainty_window < 0 or uncertainty_window == 1:
+        if (
+            isinstance(uncertainty_window, bool)
+            or not isinstance(uncertainty_window, (int, np.integer))
+            or uncertainty_window < 0
+            or uncertainty_window == 1
+        ):
             raise ValueError(f"uncertainty_window must be 0 (off) or an integer >= 2, got {uncertainty_window!r}")
         self.uncertainty_window = int(uncertainty_window)
         self._history: collections.deque = collections.deque(maxlen=max(1, self.uncertainty_window - 1))
@@ -307,8 +321,9 @@ class CVAERelocEnv(gym.Env):
         T = self._pose()
         with torch.no_grad():
             feats = self.model.features(image[None])
-            score, samples, ll = self.model.epistemic_score(features=feats, n=self.n_samples, m=self.m_samples,
-                                                            generator=self._torch_gen, return_samples=True)
+            score, samples, ll = self.model.epistemic_score(
+                features=feats, n=self.n_samples, m=self.m_samples, generator=self._torch_gen, return_samples=True
+            )
         seq_unc = self._sequence_uncertainty(feats, samples, ll, T) if self.uncertainty_window >= 2 else None
         samples = samples[0].double().cpu()
         score = float(score[0])
@@ -323,21 +338,29 @@ class CVAERelocEnv(gym.Env):
         spread_t = float(((centres - centres.mean(0)) ** 2).sum(-1).mean().sqrt())
         spread_r = float(rotation_error_deg(samples, point.expand_as(samples)).mean())
         quat = matrix_to_quaternion_wxyz(samples[:, :3, :3])
-        pose_samples = torch.cat([centres.clamp(torch.as_tensor(self._t_lo).double(), torch.as_tensor(self._t_hi).double()),
-                                  quat], -1).numpy().astype(np.float32)
+        pose_samples = (
+            torch.cat(
+                [centres.clamp(torch.as_tensor(self._t_lo).double(), torch.as_tensor(self._t_hi).double()), quat], -1
+            )
+            .numpy()
+            .astype(np.float32)
+        )
         d_m, d_deg = distance_to_trajectory(T[None], self._mapped_reference)
         obs = {
             "pose_samples": pose_samples,
             "uncertainty": np.array([uncertainty], dtype=np.float32),
-            "sample_spread": np.clip(np.array([spread_t, spread_r], np.float32), 0,
-                                     self.observation_space["sample_spread"].high),
+            "sample_spread": np.clip(
+                np.array([spread_t, spread_r], np.float32), 0, self.observation_space["sample_spread"].high
+            ),
         }
         if self.include_image:
             obs["image"] = image
         # temporal filtering [beyond the paper]: exponential moving average of the uncertainty along
         # the episode's trajectory (reset() restarts it)
         a = self.uncertainty_ema
-        self._smoothed = uncertainty if (self._smoothed is None or a == 0) else a * self._smoothed + (1 - a) * uncertainty
+        self._smoothed = (
+            uncertainty if (self._smoothed is None or a == 0) else a * self._smoothed + (1 - a) * uncertainty
+        )
         if a > 0:
             obs["uncertainty_smoothed"] = np.array([self._smoothed], dtype=np.float32)
         if seq_unc is not None:
@@ -360,7 +383,9 @@ class CVAERelocEnv(gym.Env):
         return obs, info
 
     @torch.no_grad()
-    def _sequence_uncertainty(self, feats: torch.Tensor, samples: torch.Tensor, ll: torch.Tensor, T: np.ndarray) -> float:
+    def _sequence_uncertainty(
+        self, feats: torch.Tensor, samples: torch.Tensor, ll: torch.Tensor, T: np.ndarray
+    ) -> float:
         """Sequence uncertainty (see the class docstring); remembers this frame for the next ones.
 
         feats (1, F), samples (1, N, 4, 4) and their log-likelihoods ll (1, N) under this frame, T the
@@ -369,15 +394,21 @@ class CVAERelocEnv(gym.Env):
         for f_tau, T_tau in self._history:
             delta = torch.as_tensor(np.linalg.inv(T) @ T_tau, dtype=samples.dtype, device=samples.device)
             carried = samples @ delta  # world_from_cam_tau hypotheses: y_hat_i cam_now_from_cam_tau
-            terms.append(self.model.log_likelihood(carried, m=self.m_samples, features=f_tau,
-                                                   generator=self._torch_gen)[0].double())
+            terms.append(
+                self.model.log_likelihood(carried, m=self.m_samples, features=f_tau, generator=self._torch_gen)[
+                    0
+                ].double()
+            )
         self._history.append((feats, T.copy()))
         score = float(torch.stack(terms).mean())
         return float(np.clip(-score, *UNCERTAINTY_BOUNDS)) if math.isfinite(score) else UNCERTAINTY_BOUNDS[1]
 
     def _success(self, info: dict) -> bool:
-        return (info["t_err_m"] < self.success_t_m and info["r_err_deg"] < self.success_r_deg
-                and info["uncertainty"] < self.confident_uncertainty)
+        return (
+            info["t_err_m"] < self.success_t_m
+            and info["r_err_deg"] < self.success_r_deg
+            and info["uncertainty"] < self.confident_uncertainty
+        )
 
     # ------------------------------------------------------------------------------------------
     # Gymnasium API
@@ -396,8 +427,12 @@ class CVAERelocEnv(gym.Env):
         # one torch generator per episode, seeded from the env's np_random: same seed -> same rollout
         self._torch_gen = torch.Generator(device=self.model.device).manual_seed(int(rng.integers(2**62)))
         light = options.get("light_scale", 1.0)
-        if isinstance(light, (bool, np.bool_)) or not isinstance(light, (numbers.Real, np.ndarray)) \
-                or np.ndim(light) != 0 or not 0 < float(light) <= 1:
+        if (
+            isinstance(light, (bool, np.bool_))
+            or not isinstance(light, (numbers.Real, np.ndarray))
+            or np.ndim(light) != 0
+            or not 0 < float(light) <= 1
+        ):
             raise ValueError(f"options['light_scale'] must be in (0, 1], got {light!r}")
         self._light_scale = float(light)
         if "world_from_cam" in options:
@@ -454,11 +489,21 @@ class CVAERelocEnv(gym.Env):
             if isinstance(action, np.ndarray) and action.shape == ():
                 action = action.item()
             if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
-                raise ValueError(f"discrete action must be an integer in [0, 8), got {action!r} ({type(action).__name__})")
+                raise ValueError(
+                    f"discrete action must be an integer in [0, 8), got {action!r} ({type(action).__name__})"
+                )
             if not 0 <= int(action) < 8:
                 raise ValueError(f"discrete action must be in [0, 8), got {action}")
-            fwd, strafe, turn, look = {0: (1, 0, 0, 0), 1: (-1, 0, 0, 0), 2: (0, -1, 0, 0), 3: (0, 1, 0, 0),
-                                       4: (0, 0, 1, 0), 5: (0, 0, -1, 0), 6: (0, 0, 0, 1), 7: (0, 0, 0, -1)}[int(action)]
+            fwd, strafe, turn, look = {
+                0: (1, 0, 0, 0),
+                1: (-1, 0, 0, 0),
+                2: (0, -1, 0, 0),
+                3: (0, 1, 0, 0),
+                4: (0, 0, 1, 0),
+                5: (0, 0, -1, 0),
+                6: (0, 0, 0, 1),
+                7: (0, 0, 0, -1),
+            }[int(action)]
         self._yaw = (self._yaw + turn * self.turn_step + math.pi) % (2 * math.pi) - math.pi
         self._pitch = float(np.clip(self._pitch + look * self.pitch_step, -math.pi / 2, math.pi / 2))
         heading = _rot_y(self._yaw)

@@ -59,8 +59,15 @@ def top_down_map(scene, last: dict, mapped: np.ndarray, size: int = PANEL) -> np
     p = _world_to_px(T[[0, 2], 3], bounds, size)
     h = _heading_xz(T)
     tip = p + 14 * h / max(np.linalg.norm(h), 1e-6)
-    cv2.arrowedLine(img, tuple(int(v) for v in p.round()), tuple(int(v) for v in tip.round()), (255, 255, 255), 2,
-                    cv2.LINE_AA, tipLength=0.4)
+    cv2.arrowedLine(
+        img,
+        tuple(int(v) for v in p.round()),
+        tuple(int(v) for v in tip.round()),
+        (255, 255, 255),
+        2,
+        cv2.LINE_AA,
+        tipLength=0.4,
+    )
     return img
 
 
@@ -69,9 +76,12 @@ def compose_frame(scene, last: dict, mapped: np.ndarray, size: int = PANEL) -> n
     view = cv2.resize(last["image"], (size, size), interpolation=cv2.INTER_NEAREST)
     frame = np.concatenate([view, top_down_map(scene, last, mapped, size)], axis=1)
     info = last["info"]
-    text = [f"U {info['uncertainty']:.1f}  d_map {info['distance_to_map_m']:.2f}m/{info['distance_to_map_deg']:.0f}deg",
-            f"err {info['t_err_m']:.2f}m {info['r_err_deg']:.0f}deg  best {info['closest_t_err_m']:.2f}m"]
+    text = [
+        f"U {info['uncertainty']:.1f}  d_map {info['distance_to_map_m']:.2f}m/{info['distance_to_map_deg']:.0f}deg",
+        f"err {info['t_err_m']:.2f}m {info['r_err_deg']:.0f}deg  best {info['closest_t_err_m']:.2f}m",
+    ]
     for i, t in enumerate(text):
-        cv2.putText(frame, t, (size + 6, size - 22 + 14 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (255, 255, 255), 1,
-                    cv2.LINE_AA)
+        cv2.putText(
+            frame, t, (size + 6, size - 22 + 14 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (255, 255, 255), 1, cv2.LINE_AA
+        )
     return frame

@@ -32,11 +32,18 @@ def main(preset: str = "cpu", iterations: int = 200, images: int = 64, image_siz
     N = 1000
     poses = se3_exp(torch.randn(N, 6, generator=torch.Generator().manual_seed(0)) * 0.5)
     raw = torch.randn(N, model.feature_dim, generator=torch.Generator().manual_seed(1))
-    res = train_cvae(model, poses, raw_features=raw, cfg=p.train.replace(iterations=iterations, log_every=iterations),
-                     progress=False)
-    out = {"preset": preset, "threads": torch.get_num_threads(), "train_ms_per_iter": res.ms_per_iter,
-           "train_batch": p.train.batch_size, "train_mc_samples": p.train.mc_samples,
-           "hidden": mcfg.hidden_dim, "image_size": mcfg.image_size}
+    res = train_cvae(
+        model, poses, raw_features=raw, cfg=p.train.replace(iterations=iterations, log_every=iterations), progress=False
+    )
+    out = {
+        "preset": preset,
+        "threads": torch.get_num_threads(),
+        "train_ms_per_iter": res.ms_per_iter,
+        "train_batch": p.train.batch_size,
+        "train_mc_samples": p.train.mc_samples,
+        "hidden": mcfg.hidden_dim,
+        "image_size": mcfg.image_size,
+    }
     imgs = torch.randint(0, 255, (images, mcfg.image_size, mcfg.image_size, 3), dtype=torch.uint8).numpy()
     model.eval()
     with torch.no_grad():
@@ -63,7 +70,9 @@ def main(preset: str = "cpu", iterations: int = 200, images: int = 64, image_siz
             y_hat = model.output_to_pose(model.decoder(inp)).reshape(b, nm, nm, 4, 4)
             model.noise.log_prob(se3_residual(y_hat, y[:, :, None]))
             out[f"score_ms_per_image_N=M={nm}_no_cache"] = 1000 * (time.perf_counter() - t) / b
-        out[f"cache_speedup_N=M={nm}"] = out[f"score_ms_per_image_N=M={nm}_no_cache"] / out[f"score_ms_per_image_N=M={nm}"]
+        out[f"cache_speedup_N=M={nm}"] = (
+            out[f"score_ms_per_image_N=M={nm}_no_cache"] / out[f"score_ms_per_image_N=M={nm}"]
+        )
     return out
 
 

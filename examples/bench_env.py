@@ -20,8 +20,9 @@ import torch
 def bench(size: int, include_image: bool, steps: int, n: int = 32, m: int = 32, window: int = 0) -> dict:
     from envs.cvae_reloc import CVAERelocEnv
 
-    env = CVAERelocEnv(image_size=size, include_image=include_image, n_samples=n, m_samples=m,
-                       uncertainty_window=window)
+    env = CVAERelocEnv(
+        image_size=size, include_image=include_image, n_samples=n, m_samples=m, uncertainty_window=window
+    )
     env.reset(seed=0, options={"start": "mapped"})
     rng = np.random.default_rng(0)
     actions = rng.integers(0, 8, steps)
@@ -52,10 +53,19 @@ def bench(size: int, include_image: bool, steps: int, n: int = 32, m: int = 32, 
     env.close()
     k = len(poses)
     ms = lambda x: 1000 * x / k  # noqa: E731
-    return {"size": size, "include_image": include_image, "n": n, "m": m, "uncertainty_window": window,
-            "steps_per_s": k / total,
-            "ms_per_step": ms(total), "render_ms": ms(t_render), "backbone_ms": ms(t_backbone),
-            "scoring_ms": ms(t_score), "other_ms": ms(total - t_render - t_backbone - t_score)}
+    return {
+        "size": size,
+        "include_image": include_image,
+        "n": n,
+        "m": m,
+        "uncertainty_window": window,
+        "steps_per_s": k / total,
+        "ms_per_step": ms(total),
+        "render_ms": ms(t_render),
+        "backbone_ms": ms(t_backbone),
+        "scoring_ms": ms(t_score),
+        "other_ms": ms(total - t_render - t_backbone - t_score),
+    }
 
 
 def main(steps: int = 200) -> list[dict]:

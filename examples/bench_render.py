@@ -45,8 +45,15 @@ def generation_rates(frames: int) -> dict:
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         for workers in (1, 2):
-            cfg = GenerateConfig(family="corridor", split="train", frames=frames, size=128, workers=workers,
-                                 out=Path(tmp) / f"w{workers}", progress=False)
+            cfg = GenerateConfig(
+                family="corridor",
+                split="train",
+                frames=frames,
+                size=128,
+                workers=workers,
+                out=Path(tmp) / f"w{workers}",
+                progress=False,
+            )
             t0 = time.perf_counter()
             generate_dataset(cfg)
             out[f"workers_{workers}_fps"] = round(frames / (time.perf_counter() - t0), 1)
@@ -63,15 +70,20 @@ def main() -> None:
     load_before = os.getloadavg()
     wall, cpu = render_rates(args.frames)
     gen = generation_rates(args.gen_frames)
-    print(json.dumps({
-        "platform": os.environ.get("PYOPENGL_PLATFORM"),
-        "cpu_count": os.cpu_count(),
-        "loadavg_1min_before": round(load_before[0], 2),
-        "loadavg_1min_after": round(os.getloadavg()[0], 2),
-        "render_fps": wall,
-        "render_cpu_fps": cpu,
-        "generate": gen,
-    }, indent=2))
+    print(
+        json.dumps(
+            {
+                "platform": os.environ.get("PYOPENGL_PLATFORM"),
+                "cpu_count": os.cpu_count(),
+                "loadavg_1min_before": round(load_before[0], 2),
+                "loadavg_1min_after": round(os.getloadavg()[0], 2),
+                "render_fps": wall,
+                "render_cpu_fps": cpu,
+                "generate": gen,
+            },
+            indent=2,
+        )
+    )
 
 
 if __name__ == "__main__":

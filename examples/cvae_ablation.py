@@ -50,8 +50,11 @@ VARIANTS: dict[str, dict] = {
 
 
 FIRST_GROUP = list(VARIANTS)[:10]  # the first study (docs/benchmark.md, "Ablation")
-GROUPS = {"first": FIRST_GROUP, "second": [n for n in VARIANTS if n not in FIRST_GROUP] + [FIRST_GROUP[0]],
-          "all": list(VARIANTS)}
+GROUPS = {
+    "first": FIRST_GROUP,
+    "second": [n for n in VARIANTS if n not in FIRST_GROUP] + [FIRST_GROUP[0]],
+    "all": list(VARIANTS),
+}
 
 
 def select_variants(patterns: list[str] | None, group: str = "all") -> dict[str, dict]:
@@ -98,9 +101,15 @@ def run_variant(name: str, spec: dict, seed: int, base) -> dict:
         res = meth.fit(train_img, train_T, train_cfg=tcfg, model_cfg=model_cfg, progress=False)
         pred = meth.predict(frames["images"], n_samples=base.samples, generator=gen)
     ev = _evaluate(pred, frames, base, "cvae", scene, family in AMBIGUOUS)
-    ev.update(kl=res.final["kl"], z_sensitivity_m=res.final["z_sensitivity_m"], collapsed=res.collapsed,
-              seconds=time.perf_counter() - t0, ms_per_iter=res.ms_per_iter,
-              kl_discrete=res.final.get("kl_discrete"), components_used=res.final.get("components_used"))
+    ev.update(
+        kl=res.final["kl"],
+        z_sensitivity_m=res.final["z_sensitivity_m"],
+        collapsed=res.collapsed,
+        seconds=time.perf_counter() - t0,
+        ms_per_iter=res.ms_per_iter,
+        kl_discrete=res.final.get("kl_discrete"),
+        components_used=res.final.get("components_used"),
+    )
     return ev
 
 
@@ -115,19 +124,33 @@ def estimator_study(levels=(8, 16, 32, 100), repeats: int = 5) -> list[dict]:
     rng = np.random.default_rng(0)
     T = np.concatenate([scene.test_poses(16, rng), scene.ood_poses("yaw", 1.2, 16, rng)])
     feats = model.features(get_renderer(model.config.image_size, model.config.image_size).render_many(scene, T))
-    ref = torch.stack([model.epistemic_score(features=feats, n=100, m=100, generator=torch.Generator().manual_seed(100 + r))
-                       for r in range(3)]).mean(0)
+    ref = torch.stack(
+        [
+            model.epistemic_score(features=feats, n=100, m=100, generator=torch.Generator().manual_seed(100 + r))
+            for r in range(3)
+        ]
+    ).mean(0)
     out = []
     for nm in levels:
         t = time.perf_counter()
-        runs = torch.stack([model.epistemic_score(features=feats, n=nm, m=nm, generator=torch.Generator().manual_seed(r))
-                            for r in range(repeats)])
+        runs = torch.stack(
+            [
+                model.epistemic_score(features=feats, n=nm, m=nm, generator=torch.Generator().manual_seed(r))
+                for r in range(repeats)
+            ]
+        )
         dt = (time.perf_counter() - t) / (repeats * len(T))
         from scipy.stats import spearmanr
 
-        out.append({"N=M": nm, "ms_per_image": 1000 * dt, "sd_across_seeds": float(runs.std(0).median()),
-                    "spearman_vs_N=M=100": float(spearmanr(runs.mean(0), ref).statistic),
-                    "spearman_between_two_runs": float(spearmanr(runs[0], runs[1]).statistic)})
+        out.append(
+            {
+                "N=M": nm,
+                "ms_per_image": 1000 * dt,
+                "sd_across_seeds": float(runs.std(0).median()),
+                "spearman_vs_N=M=100": float(spearmanr(runs.mean(0), ref).statistic),
+                "spearman_between_two_runs": float(spearmanr(runs[0], runs[1]).statistic),
+            }
+        )
     return out
 
 
@@ -137,8 +160,13 @@ def _ms(v):
     return mean_std(list(v))
 
 
-def main(seeds=(0, 1, 2), out="outputs/ablation", variants: list[str] | None = None, estimator: bool = True,
-         group: str = "all") -> Path:
+def main(
+    seeds=(0, 1, 2),
+    out="outputs/ablation",
+    variants: list[str] | None = None,
+    estimator: bool = True,
+    group: str = "all",
+) -> Path:
     from reloc.benchmark import BenchmarkConfig
     from reloc.train import set_threads
 
@@ -152,25 +180,35 @@ def main(seeds=(0, 1, 2), out="outputs/ablation", variants: list[str] | None = N
         results[name] = [run_variant(name, spec, s, base) for s in seeds]
         print(name, "AUROC pooled", _ms([r["auroc_pooled"] for r in results[name]]), flush=True)
     est = estimator_study() if estimator else []
-    lines = [f"seeds {list(seeds)}, ambiguous corridor, 64 px, 500 training frames, 800 iterations (unless noted), "
-             f"N = M = 32; wall time {(time.perf_counter() - t_start) / 60:.1f} min\n",
-             "| variant | AUROC pooled | AUROC lateral | AUROC yaw | AUROC light | AUROC unseen | ρ(u, t-err) | mode share | t-err closest 10 % (m) | KL (nats) | z-sens (m) | collapsed | #u>1e3 | ms / it |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"seeds {list(seeds)}, ambiguous corridor, 64 px, 500 training frames, 800 iterations (unless noted), "
+        f"N = M = 32; wall time {(time.perf_counter() - t_start) / 60:.1f} min\n",
+        "| variant | AUROC pooled | AUROC lateral | AUROC yaw | AUROC light | AUROC unseen | ρ(u, t-err) | mode share | t-err closest 10 % (m) | KL (nats) | z-sens (m) | collapsed | #u>1e3 | ms / it |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, rs in results.items():
         ax = lambda a: _ms([r["axes"][a]["auroc"] for r in rs if a in r["axes"]])  # noqa: E731
-        lines.append(f"| {name} | {_ms([r['auroc_pooled'] for r in rs])} | {ax('lateral')} | {ax('yaw')} | {ax('light')} | "
-                     f"{ax('unseen')} | {_ms([r['rho_t_all'] for r in rs])} | {_ms([r.get('mode_share') for r in rs])} | "
-                     f"{_ms([r['median_t_err_m'] for r in rs])} | "
-                     f"{_ms([r['kl'] for r in rs])} | {_ms([r['z_sensitivity_m'] for r in rs])} | "
-                     f"{sum(r['collapsed'] for r in rs)}/{len(rs)} | {sum(r['n_uncertainty_over_1e3'] for r in rs)} | "
-                     f"{np.mean([r.get('ms_per_iter', np.nan) for r in rs]):.0f} |")
+        lines.append(
+            f"| {name} | {_ms([r['auroc_pooled'] for r in rs])} | {ax('lateral')} | {ax('yaw')} | {ax('light')} | "
+            f"{ax('unseen')} | {_ms([r['rho_t_all'] for r in rs])} | {_ms([r.get('mode_share') for r in rs])} | "
+            f"{_ms([r['median_t_err_m'] for r in rs])} | "
+            f"{_ms([r['kl'] for r in rs])} | {_ms([r['z_sensitivity_m'] for r in rs])} | "
+            f"{sum(r['collapsed'] for r in rs)}/{len(rs)} | {sum(r['n_uncertainty_over_1e3'] for r in rs)} | "
+            f"{np.mean([r.get('ms_per_iter', np.nan) for r in rs]):.0f} |"
+        )
     if est:
-        lines += ["", "Score estimator (bundled model, 16 test + 16 yaw-1.2 views, 5 generator seeds):", "",
-                  "| N = M | ms / image | median sd across seeds (nats) | ρ vs N = M = 100 | ρ between two runs |",
-                  "|---|---|---|---|---|"]
+        lines += [
+            "",
+            "Score estimator (bundled model, 16 test + 16 yaw-1.2 views, 5 generator seeds):",
+            "",
+            "| N = M | ms / image | median sd across seeds (nats) | ρ vs N = M = 100 | ρ between two runs |",
+            "|---|---|---|---|---|",
+        ]
     for e in est:
-        lines.append(f"| {e['N=M']} | {e['ms_per_image']:.1f} | {e['sd_across_seeds']:.3f} | "
-                     f"{e['spearman_vs_N=M=100']:.3f} | {e['spearman_between_two_runs']:.3f} |")
+        lines.append(
+            f"| {e['N=M']} | {e['ms_per_image']:.1f} | {e['sd_across_seeds']:.3f} | "
+            f"{e['spearman_vs_N=M=100']:.3f} | {e['spearman_between_two_runs']:.3f} |"
+        )
     md = "\n".join(lines)
     (out / "ablation.md").write_text(md + "\n")
     tmp = out / "ablation.json.tmp"
@@ -185,8 +223,12 @@ if __name__ == "__main__":
     ap.add_argument("--seeds", nargs="*", type=int, default=[0, 1, 2])
     ap.add_argument("--out", default="outputs/ablation")
     ap.add_argument("--variants", nargs="*", help="run only these variants (names or unique substrings)")
-    ap.add_argument("--group", choices=sorted(GROUPS), default="all",
-                    help="first = the original 10 variants, second = the options added after (+ the preset for reference)")
+    ap.add_argument(
+        "--group",
+        choices=sorted(GROUPS),
+        default="all",
+        help="first = the original 10 variants, second = the options added after (+ the preset for reference)",
+    )
     ap.add_argument("--no-estimator", action="store_true", help="skip the N/M estimator study")
     a = ap.parse_args()
     main(tuple(a.seeds), a.out, a.variants, not a.no_estimator, a.group)

@@ -76,33 +76,54 @@ def distance_sweep(env, seeds: int) -> list[dict]:
             for seed in range(seeds):
                 for rep in range(2):
                     _, info = env.reset(seed=1000 * seed + rep, options={"ood_family": family, "level": level})
-                    rows.append({"family": family, "level": float(level), "seed": seed,
-                                 "uncertainty": info["uncertainty"], "t_err_m": info["t_err_m"],
-                                 "r_err_deg": info["r_err_deg"], "closest_t_err_m": info["closest_t_err_m"],
-                                 "distance_to_map_m": info["distance_to_map_m"],
-                                 "distance_to_map_deg": info["distance_to_map_deg"]})
+                    rows.append(
+                        {
+                            "family": family,
+                            "level": float(level),
+                            "seed": seed,
+                            "uncertainty": info["uncertainty"],
+                            "t_err_m": info["t_err_m"],
+                            "r_err_deg": info["r_err_deg"],
+                            "closest_t_err_m": info["closest_t_err_m"],
+                            "distance_to_map_m": info["distance_to_map_m"],
+                            "distance_to_map_deg": info["distance_to_map_deg"],
+                        }
+                    )
     return rows
 
 
 def summarize_sweep(rows: list[dict]) -> tuple[list[dict], str]:
-    table, lines = [], ["| family | level | distance (m / deg) | uncertainty mean ± sd | point t-err (m) | "
-                        "closest-sample t-err (m) | point r-err (deg) |", "|---|---|---|---|---|---|---|"]
+    table, lines = (
+        [],
+        [
+            "| family | level | distance (m / deg) | uncertainty mean ± sd | point t-err (m) | "
+            "closest-sample t-err (m) | point r-err (deg) |",
+            "|---|---|---|---|---|---|---|",
+        ],
+    )
     for family in FAMILIES:
         levels = sorted({r["level"] for r in rows if r["family"] == family}, reverse=(family == "light"))
         for level in levels:
             sel = [r for r in rows if r["family"] == family and r["level"] == level]
             u = np.array([r["uncertainty"] for r in sel])
-            entry = {"family": family, "level": level, "n": len(sel), "uncertainty_mean": float(u.mean()),
-                     "uncertainty_sd": float(u.std()),
-                     "t_err_median": float(np.median([r["t_err_m"] for r in sel])),
-                     "closest_t_err_median": float(np.median([r["closest_t_err_m"] for r in sel])),
-                     "r_err_median": float(np.median([r["r_err_deg"] for r in sel])),
-                     "distance_m": float(np.mean([r["distance_to_map_m"] for r in sel])),
-                     "distance_deg": float(np.mean([r["distance_to_map_deg"] for r in sel]))}
+            entry = {
+                "family": family,
+                "level": level,
+                "n": len(sel),
+                "uncertainty_mean": float(u.mean()),
+                "uncertainty_sd": float(u.std()),
+                "t_err_median": float(np.median([r["t_err_m"] for r in sel])),
+                "closest_t_err_median": float(np.median([r["closest_t_err_m"] for r in sel])),
+                "r_err_median": float(np.median([r["r_err_deg"] for r in sel])),
+                "distance_m": float(np.mean([r["distance_to_map_m"] for r in sel])),
+                "distance_deg": float(np.mean([r["distance_to_map_deg"] for r in sel])),
+            }
             table.append(entry)
-            lines.append(f"| {family} | {level:g} | {entry['distance_m']:.2f} / {entry['distance_deg']:.0f} | "
-                         f"{entry['uncertainty_mean']:.2f} ± {entry['uncertainty_sd']:.2f} | "
-                         f"{entry['t_err_median']:.2f} | {entry['closest_t_err_median']:.2f} | {entry['r_err_median']:.1f} |")
+            lines.append(
+                f"| {family} | {level:g} | {entry['distance_m']:.2f} / {entry['distance_deg']:.0f} | "
+                f"{entry['uncertainty_mean']:.2f} ± {entry['uncertainty_sd']:.2f} | "
+                f"{entry['t_err_median']:.2f} | {entry['closest_t_err_median']:.2f} | {entry['r_err_median']:.1f} |"
+            )
     return table, "\n".join(lines)
 
 
@@ -126,10 +147,22 @@ def run_episodes(env, agent_name: str, episodes: int, steps: int, record_frames:
             if term or trunc:
                 success = bool(info["success"])
                 break
-        results.append({"agent": agent_name, "episode": ep, "return": ret, "steps": len(trace) - 1,
-                        "success": success, "start_uncertainty": trace[0], "final_uncertainty": trace[-1],
-                        "min_uncertainty": float(min(trace)), "start_t_err_m": errs[0], "final_t_err_m": errs[-1],
-                        "final_distance_to_map_m": info["distance_to_map_m"], "trace": trace})
+        results.append(
+            {
+                "agent": agent_name,
+                "episode": ep,
+                "return": ret,
+                "steps": len(trace) - 1,
+                "success": success,
+                "start_uncertainty": trace[0],
+                "final_uncertainty": trace[-1],
+                "min_uncertainty": float(min(trace)),
+                "start_t_err_m": errs[0],
+                "final_t_err_m": errs[-1],
+                "final_distance_to_map_m": info["distance_to_map_m"],
+                "trace": trace,
+            }
+        )
     return results, frames
 
 
@@ -154,16 +187,19 @@ def main(cfg: DemoConfig) -> Path:
     table, md = summarize_sweep(rows)
     _write_json(out / "uncertainty_by_distance.json", {"rows": rows, "summary": table})
     (out / "uncertainty_by_distance.md").write_text(md + "\n")
-    print("Uncertainty (-epistemic score) and error by distance to the mapped trajectory "
-          f"(bundled model, N = M = {cfg.n_samples}, {cfg.seeds} seeds x 2 placements per level):\n")
+    print(
+        "Uncertainty (-epistemic score) and error by distance to the mapped trajectory "
+        f"(bundled model, N = M = {cfg.n_samples}, {cfg.seeds} seeds x 2 placements per level):\n"
+    )
     print(md)
 
     fig, axes = plt.subplots(1, len(FAMILIES), figsize=(3.2 * len(FAMILIES), 3), sharey=True)
     for ax, family in zip(axes, FAMILIES):
         sel = [e for e in table if e["family"] == family]
         x = [e["level"] for e in sel]
-        ax.errorbar(x, [e["uncertainty_mean"] for e in sel], yerr=[e["uncertainty_sd"] for e in sel], marker="o",
-                    capsize=3)
+        ax.errorbar(
+            x, [e["uncertainty_mean"] for e in sel], yerr=[e["uncertainty_sd"] for e in sel], marker="o", capsize=3
+        )
         ax.set_title(family)
         ax.set_xlabel("light scale" if family == "light" else "OOD level")
         if family == "light":
@@ -180,19 +216,27 @@ def main(cfg: DemoConfig) -> Path:
         frames += fr
     _write_json(out / "episodes.json", episodes)
     print("\nEpisodes from off-trajectory starts (mean over episodes):\n")
-    print("| agent | start U | final U | min U | start t-err (m) | final t-err (m) | final distance to map (m) | success |")
+    print(
+        "| agent | start U | final U | min U | start t-err (m) | final t-err (m) | final distance to map (m) | success |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for agent in ("random", "uncertainty_seeking"):
         sel = [e for e in episodes if e["agent"] == agent]
         f = lambda k: np.mean([e[k] for e in sel])  # noqa: E731
-        print(f"| {agent} | {f('start_uncertainty'):.2f} | {f('final_uncertainty'):.2f} | {f('min_uncertainty'):.2f} | "
-              f"{f('start_t_err_m'):.2f} | {f('final_t_err_m'):.2f} | {f('final_distance_to_map_m'):.2f} | "
-              f"{sum(e['success'] for e in sel)}/{len(sel)} |")
+        print(
+            f"| {agent} | {f('start_uncertainty'):.2f} | {f('final_uncertainty'):.2f} | {f('min_uncertainty'):.2f} | "
+            f"{f('start_t_err_m'):.2f} | {f('final_t_err_m'):.2f} | {f('final_distance_to_map_m'):.2f} | "
+            f"{sum(e['success'] for e in sel)}/{len(sel)} |"
+        )
 
     fig, ax = plt.subplots(figsize=(6, 3))
     for e in episodes:
-        ax.plot(e["trace"], color="tab:blue" if e["agent"] == "random" else "tab:red", alpha=0.7,
-                label=e["agent"] if e["episode"] == 0 else None)
+        ax.plot(
+            e["trace"],
+            color="tab:blue" if e["agent"] == "random" else "tab:red",
+            alpha=0.7,
+            label=e["agent"] if e["episode"] == 0 else None,
+        )
     ax.set_xlabel("step")
     ax.set_ylabel("uncertainty")
     ax.legend()

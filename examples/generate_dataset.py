@@ -29,8 +29,9 @@ def main() -> None:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
 
     root = Path(args.out) / args.family
-    common = dict(family=args.family, params={"landmarks": args.landmarks}, size=args.size, seed=args.seed,
-                  workers=args.workers)
+    common = dict(
+        family=args.family, params={"landmarks": args.landmarks}, size=args.size, seed=args.seed, workers=args.workers
+    )
     sets = {
         "train": GenerateConfig(**common, split="train", frames=args.frames, out=root / "train"),
         "test": GenerateConfig(**common, split="test", frames=max(1, args.frames // 2), out=root / "test"),

@@ -90,16 +90,21 @@ def main(episodes: int = 24, steps: int = 25, emas=(0.5, 0.8), window: int = 4, 
         lo, hi = np.percentile(d, [2.5, 97.5])
         return f"{np.mean(d):+.3f} [{lo:+.3f}, {hi:+.3f}]"
 
-    lines = [f"{episodes} episodes x {steps} random steps (bundled model, N = M = 32, sequence window {window}; "
-             f"{sel.sum()} labelled frames: {on.sum()} on-map, {off.sum()} off-map; {wall:.0f} s)", "",
-             "| signal | AUROC on- vs off-map | AUROC − raw (bootstrap 95 %) | ρ(u, rotation distance) | ρ(u, distance m) | ρ(u, closest t-err) |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        f"{episodes} episodes x {steps} random steps (bundled model, N = M = 32, sequence window {window}; "
+        f"{sel.sum()} labelled frames: {on.sum()} on-map, {off.sum()} off-map; {wall:.0f} s)",
+        "",
+        "| signal | AUROC on- vs off-map | AUROC − raw (bootstrap 95 %) | ρ(u, rotation distance) | ρ(u, distance m) | ρ(u, closest t-err) |",
+        "|---|---|---|---|---|---|",
+    ]
     raw = np.asarray(cols["raw"], dtype=float)
     for name, v in cols.items():
         v = np.asarray(v, dtype=float)
         diff = "" if name == "raw" else delta_ci(v, raw)
-        lines.append(f"| {name} | {auroc(v[sel], off[sel]):.3f} | {diff} | {spearmanr(v, dd).statistic:.3f} | "
-                     f"{spearmanr(v, dm).statistic:.3f} | {spearmanr(v, e).statistic:.3f} |")
+        lines.append(
+            f"| {name} | {auroc(v[sel], off[sel]):.3f} | {diff} | {spearmanr(v, dd).statistic:.3f} | "
+            f"{spearmanr(v, dm).statistic:.3f} | {spearmanr(v, e).statistic:.3f} |"
+        )
     if controlled_seeds:
         lines += ["", controlled(window, emas[-1] if emas else 0.8, controlled_seeds)]
     md = "\n".join(lines)
@@ -117,10 +122,14 @@ def controlled(window: int, a: float, seeds: int = 3, per_side: int = 6) -> str:
     from reloc.metrics import auroc
 
     env = CVAERelocEnv(uncertainty_window=window, uncertainty_ema=a)
-    lines = [f"Controlled: the same {len(CONTROLLED_MOVES)} moves {CONTROLLED_MOVES} from {per_side} mapped and "
-             f"{per_side} OOD starts per seed; AUROC (OOD vs mapped) of each signal at the last step, "
-             f"one value per seed", "",
-             f"| OOD start | raw | EMA {a} | sequence {window} |", "|---|---|---|---|"]
+    lines = [
+        f"Controlled: the same {len(CONTROLLED_MOVES)} moves {CONTROLLED_MOVES} from {per_side} mapped and "
+        f"{per_side} OOD starts per seed; AUROC (OOD vs mapped) of each signal at the last step, "
+        f"one value per seed",
+        "",
+        f"| OOD start | raw | EMA {a} | sequence {window} |",
+        "|---|---|---|---|",
+    ]
     for family, level in CONTROLLED_STARTS:
         res = {"raw": [], "ema": [], "seq": []}
         for seed in range(seeds):

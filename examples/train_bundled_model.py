@@ -67,10 +67,20 @@ def main(cfg: BundleConfig) -> Path:
     result = train_cvae(model, torch.as_tensor(train_T), raw_features=raw, cfg=tcfg, progress=True)
     g = torch.Generator().manual_seed(cfg.seed + 1000)
     u = -model.epistemic_score(features=model.features(calib_img, batch_size=64), n=32, m=32, generator=g).numpy()
-    reference = {"p50_mapped": float(np.percentile(u, 50)), "p90_mapped": float(np.percentile(u, 90)),
-                 "mean_mapped": float(u.mean()), "n": int(len(u)), "n_samples": 32, "m_samples": 32}
-    scene_config = {"family": cfg.family, "params": dict(cfg.scene_params), "seed": cfg.scene_seed,
-                    "lighting": cfg.lighting}
+    reference = {
+        "p50_mapped": float(np.percentile(u, 50)),
+        "p90_mapped": float(np.percentile(u, 90)),
+        "mean_mapped": float(u.mean()),
+        "n": int(len(u)),
+        "n_samples": 32,
+        "m_samples": 32,
+    }
+    scene_config = {
+        "family": cfg.family,
+        "params": dict(cfg.scene_params),
+        "seed": cfg.scene_seed,
+        "lighting": cfg.lighting,
+    }
     record = {
         "command": "python examples/train_bundled_model.py " + " ".join(sys.argv[1:]),
         "bundle_config": dataclasses.asdict(cfg),
@@ -94,8 +104,13 @@ def main(cfg: BundleConfig) -> Path:
     tmp = out / f"{cfg.name}.json.tmp"
     tmp.write_text(json.dumps(record, indent=1))
     os.replace(tmp, out / f"{cfg.name}.json")
-    logger.info("bundled model: %s (%.0f s total, KL %.2f, z-sens %.2f m)", ckpt, time.perf_counter() - t0,
-                result.final["kl"], result.final["z_sensitivity_m"])
+    logger.info(
+        "bundled model: %s (%.0f s total, KL %.2f, z-sens %.2f m)",
+        ckpt,
+        time.perf_counter() - t0,
+        result.final["kl"],
+        result.final["z_sensitivity_m"],
+    )
     return ckpt
 
 
@@ -108,5 +123,8 @@ if __name__ == "__main__":
     args = p.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     over = {} if args.free_bits is None else {"free_bits": args.free_bits}
-    print(main(BundleConfig(out=args.out, seed=args.seed, scene_params={"landmarks": args.landmarks},
-                            train_overrides=over)))
+    print(
+        main(
+            BundleConfig(out=args.out, seed=args.seed, scene_params={"landmarks": args.landmarks}, train_overrides=over)
+        )
+    )

@@ -30,15 +30,21 @@ def _to_float(images, device: torch.device) -> torch.Tensor:
     return images.to(device=device, dtype=torch.float32)
 
 
-def augment_batch(images, image_size: int, resize_shorter: int, device: torch.device,
-                  generator: torch.Generator) -> torch.Tensor:
+def augment_batch(
+    images, image_size: int, resize_shorter: int, device: torch.device, generator: torch.Generator
+) -> torch.Tensor:
     """uint8 (B, H, W, 3) or float (B, 3, H, W) -> augmented float (B, 3, S, S) in [0, 1]."""
     x = _to_float(images, device)
     h, w = x.shape[-2:]
     if min(h, w) != resize_shorter:
         s = resize_shorter / min(h, w)
-        x = F.interpolate(x, size=(max(resize_shorter, round(h * s)), max(resize_shorter, round(w * s))),
-                          mode="bilinear", align_corners=False, antialias=True)
+        x = F.interpolate(
+            x,
+            size=(max(resize_shorter, round(h * s)), max(resize_shorter, round(w * s))),
+            mode="bilinear",
+            align_corners=False,
+            antialias=True,
+        )
     h, w = x.shape[-2:]
     out = []
     for img in x:

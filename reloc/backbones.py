@@ -13,7 +13,7 @@ import hashlib
 import logging
 import os
 import socket
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 from torch import nn
@@ -48,7 +48,7 @@ def _imagenet_state_dict(timeout_s: float = 30.0) -> dict:
     if os.environ.get("CVAE_RELOC_OFFLINE", "") not in ("", "0") and not os.path.exists(cache):
         raise PretrainedWeightsUnavailable(
             f"pretrained ResNet-18 weights requested but CVAE_RELOC_OFFLINE is set and {cache} does not exist. "
-            "Download them once on a machine with internet (python -c \"import torchvision; "
+            'Download them once on a machine with internet (python -c "import torchvision; '
             "torchvision.models.resnet18(weights='IMAGENET1K_V1')\") and copy the file there, or train without "
             "--pretrained."
         )
@@ -98,7 +98,11 @@ class SmallCNN(nn.Module):
         chans = [3, 32, 64, 128, 256]
         layers: list[nn.Module] = []
         for cin, cout in zip(chans[:-1], chans[1:]):
-            layers += [nn.Conv2d(cin, cout, 3, stride=2, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True)]
+            layers += [
+                nn.Conv2d(cin, cout, 3, stride=2, padding=1, bias=False),
+                nn.BatchNorm2d(cout),
+                nn.ReLU(inplace=True),
+            ]
         self.norm = _Normalize()
         self.net = nn.Sequential(*layers, nn.AdaptiveAvgPool2d(1), nn.Flatten())
 

@@ -82,9 +82,21 @@ class BenchmarkConfig:
     store_frames: bool = True  # keep per-frame uncertainties, OOD family and level in results.json
 
     @classmethod
-    def quick(cls, out: str = "outputs/benchmark_quick") -> "BenchmarkConfig":
-        return cls(out=out, families=("corridor",), seeds=(0,), train_frames=400, test_frames=40, ood_frames=10,
-                   iterations=400, rvl_passes=8, rvl_train_masks=2, bpn_passes=30, samples=50, numbing_frames=6)
+    def quick(cls, out: str = "outputs/benchmark_quick") -> BenchmarkConfig:
+        return cls(
+            out=out,
+            families=("corridor",),
+            seeds=(0,),
+            train_frames=400,
+            test_frames=40,
+            ood_frames=10,
+            iterations=400,
+            rvl_passes=8,
+            rvl_train_masks=2,
+            bpn_passes=30,
+            samples=50,
+            numbing_frames=6,
+        )
 
     def __post_init__(self) -> None:
         unknown = set(self.families) - set(FAMILY_SPECS)
@@ -157,7 +169,9 @@ def _render_sets(scene, renderer, cfg: BenchmarkConfig, rng: np.random.Generator
         frames["dist_m"].append(d_m)
         frames["dist_deg"].append(d_deg)
         frames["light"] += [ls] * len(T)
-    out = {k: (np.concatenate(v) if k in ("T", "images", "dist_m", "dist_deg") else np.array(v)) for k, v in frames.items()}
+    out = {
+        k: (np.concatenate(v) if k in ("T", "images", "dist_m", "dist_deg") else np.array(v)) for k, v in frames.items()
+    }
     return train_T, train_img, out
 
 
@@ -174,9 +188,12 @@ def _axis_distance(frames: dict, axis: str) -> np.ndarray:
 def _make_method(name: str, cfg: BenchmarkConfig):
     from reloc.methods import make_method
 
-    opts = {"cvae": {"n": cfg.n, "m": cfg.m}, "bpn": {"passes": cfg.bpn_passes},
-            "rvl": {"passes": cfg.rvl_passes, "train_masks": cfg.rvl_train_masks},
-            "hrapr": {"radius": cfg.hrapr_radius}}[name]
+    opts = {
+        "cvae": {"n": cfg.n, "m": cfg.m},
+        "bpn": {"passes": cfg.bpn_passes},
+        "rvl": {"passes": cfg.rvl_passes, "train_masks": cfg.rvl_train_masks},
+        "hrapr": {"radius": cfg.hrapr_radius},
+    }[name]
     return make_method(name, **opts)
 
 
@@ -192,8 +209,10 @@ def _evaluate(pred, frames: dict, cfg: BenchmarkConfig, method: str, scene, ambi
     fam = frames["family"]
     test = fam == "test"
     res: dict[str, Any] = {
-        "median_t_err_m": float(np.median(t_err[test])), "median_r_err_deg": float(np.median(r_err[test])),
-        "finite_uncertainty": bool(np.isfinite(u).all()), "n_uncertainty_over_1e3": int((u > 1e3).sum()),
+        "median_t_err_m": float(np.median(t_err[test])),
+        "median_r_err_deg": float(np.median(r_err[test])),
+        "finite_uncertainty": bool(np.isfinite(u).all()),
+        "n_uncertainty_over_1e3": int((u > 1e3).sum()),
         "axes": {},
     }
     u = np.nan_to_num(u, nan=1e9, posinf=1e9, neginf=-1e9)
@@ -208,13 +227,18 @@ def _evaluate(pred, frames: dict, cfg: BenchmarkConfig, method: str, scene, ambi
         dist = _axis_distance(frames, axis)
         rho_f, n_kept = filtered_spearman(u[sel], t_err[sel], cfg.numbing_threshold_m)
         res["axes"][axis] = {
-            "rho_t": spearman(u[sel], t_err[sel]), "rho_r": spearman(u[sel], r_err[sel]),
+            "rho_t": spearman(u[sel], t_err[sel]),
+            "rho_r": spearman(u[sel], r_err[sel]),
             "rho_dist": spearman(u[sel], dist[sel]),
             "auroc": auroc(np.concatenate([u[test], u[far]]), np.r_[np.zeros(test.sum()), np.ones(far.sum())]),
-            "ause_t": ause(u[sel], t_err[sel]), "rho_t_filtered": rho_f, "n_filtered": n_kept,
+            "ause_t": ause(u[sel], t_err[sel]),
+            "rho_t_filtered": rho_f,
+            "n_filtered": n_kept,
         }
     pooled = np.isin(fam, list(cfg.ood_families)) & (fam != "test")
-    res["auroc_pooled"] = auroc(np.concatenate([u[test], u[pooled]]), np.r_[np.zeros(test.sum()), np.ones(pooled.sum())])
+    res["auroc_pooled"] = auroc(
+        np.concatenate([u[test], u[pooled]]), np.r_[np.zeros(test.sum()), np.ones(pooled.sum())]
+    )
     res["rho_t_all"] = spearman(u, t_err)
     res["rho_r_all"] = spearman(u, r_err)
     if ambiguous and pred.samples is not None:
@@ -255,12 +279,16 @@ def _numbing(scene, renderer, fitted: dict, raw_fn, cfg: BenchmarkConfig, out: P
         if not all(scene.free_space_contains(p) for p in T[:, :3, 3]):
             break
         max_lat = lv
-    sweeps = {"yaw": np.linspace(0, math.pi, 13), "lateral": np.linspace(0, max_lat, 9),
-              "light": np.array([1.0, 0.7, 0.5, 0.35, 0.25, 0.15, 0.1, 0.05])}
+    sweeps = {
+        "yaw": np.linspace(0, math.pi, 13),
+        "lateral": np.linspace(0, max_lat, 9),
+        "light": np.array([1.0, 0.7, 0.5, 0.35, 0.25, 0.15, 0.1, 0.05]),
+    }
     result: dict[str, Any] = {}
     for axis, levels in sweeps.items():
-        per_method: dict[str, dict[str, list]] = {m: {"u_mean": [], "u_sd": [], "t_mean": [], "t_sd": [], "u": [], "t": []}
-                                                  for m in fitted}
+        per_method: dict[str, dict[str, list]] = {
+            m: {"u_mean": [], "u_sd": [], "t_mean": [], "t_sd": [], "u": [], "t": []} for m in fitted
+        }
         dist_axis = []
         for lv in levels:
             fam = "light" if axis == "light" else axis
@@ -271,10 +299,16 @@ def _numbing(scene, renderer, fitted: dict, raw_fn, cfg: BenchmarkConfig, out: P
             ls = scene.ood_light_scale(fam, float(lv))
             imgs = renderer.render_many(scene, T, light_scale=ls)
             d_m, d_deg = distance_to_trajectory(T, ref)
-            dist_axis.append(float(np.mean(d_deg if axis == "yaw" else (d_m if axis == "lateral" else [abs(math.log(ls))]))))
+            dist_axis.append(
+                float(np.mean(d_deg if axis == "yaw" else (d_m if axis == "lateral" else [abs(math.log(ls))])))
+            )
             for name, meth in fitted.items():
-                pred = meth.predict(imgs, raw_features=raw_fn(imgs) if meth.accepts_features else None,
-                                    n_samples=cfg.samples, generator=torch.Generator().manual_seed(7))
+                pred = meth.predict(
+                    imgs,
+                    raw_features=raw_fn(imgs) if meth.accepts_features else None,
+                    n_samples=cfg.samples,
+                    generator=torch.Generator().manual_seed(7),
+                )
                 u = pred.uncertainty.double().numpy()
                 if pred.samples is not None and name in SAMPLING:
                     t_err, _ = closest_fraction_errors(pred.samples.double().numpy(), T, 0.1)
@@ -291,9 +325,14 @@ def _numbing(scene, renderer, fitted: dict, raw_fn, cfg: BenchmarkConfig, out: P
         for name, pm in per_method.items():
             u_all, t_all = np.array(pm.pop("u")), np.array(pm.pop("t"))
             rho_f, n_kept = filtered_spearman(u_all, t_all, cfg.numbing_threshold_m)
-            summary[name] = {**pm, "saturates_at": _saturation_level(np.array(dist_axis), np.array(pm["u_mean"])),
-                             "rho_t": spearman(u_all, t_all), "rho_t_filtered": rho_f, "n_kept": n_kept,
-                             "n": len(u_all)}
+            summary[name] = {
+                **pm,
+                "saturates_at": _saturation_level(np.array(dist_axis), np.array(pm["u_mean"])),
+                "rho_t": spearman(u_all, t_all),
+                "rho_t_filtered": rho_f,
+                "n_kept": n_kept,
+                "n": len(u_all),
+            }
         result[axis] = {"distance": dist_axis, "methods": summary}
     _plot_numbing(result, out / "numbing.png")
     return result
@@ -315,12 +354,18 @@ def _plot_numbing(result: dict, path: Path) -> None:
             lo, hi = np.nanmin(u), np.nanmax(u)
             scale = (hi - lo) or 1.0
             line = axes[0, j].plot(d, (u - lo) / scale, marker="o", label=name)[0]
-            axes[0, j].fill_between(d, (u - 0.5 * np.array(pm["u_sd"]) - lo) / scale,
-                                    (u + 0.5 * np.array(pm["u_sd"]) - lo) / scale, alpha=0.15, color=line.get_color())
+            axes[0, j].fill_between(
+                d,
+                (u - 0.5 * np.array(pm["u_sd"]) - lo) / scale,
+                (u + 0.5 * np.array(pm["u_sd"]) - lo) / scale,
+                alpha=0.15,
+                color=line.get_color(),
+            )
             if pm["saturates_at"] is not None:
                 axes[0, j].axvline(pm["saturates_at"], color=line.get_color(), ls=":", lw=1)
-            axes[1, j].errorbar(d, pm["t_mean"], yerr=pm["t_sd"], marker=".", capsize=2, label=name,
-                                color=line.get_color())
+            axes[1, j].errorbar(
+                d, pm["t_mean"], yerr=pm["t_sd"], marker=".", capsize=2, label=name, color=line.get_color()
+            )
         axes[0, j].set_title(f"{axis}: uncertainty (median, scaled; IQR)", fontsize=10)
         axes[1, j].set_title(f"{axis}: t-error (closest 10% / point)", fontsize=10)
         axes[1, j].set_xlabel(xlabel.get(axis, axis))
@@ -351,9 +396,12 @@ def _tables(runs: list[dict], cfg: BenchmarkConfig) -> str:
         fr = [r for r in runs if r["family"] == family]
         if not fr:
             continue
-        lines += [f"\n### {family} ({len({r['seed'] for r in fr})} seeds, mean ± std)\n",
-                  "| method | axis | ρ(u, t-err) | ρ(u, r-err) | ρ(u, distance) | AUROC far vs test | AUSE t (m) |"
-                  " ρ(u, t-err) err<thr |", "|---|---|---|---|---|---|---|---|"]
+        lines += [
+            f"\n### {family} ({len({r['seed'] for r in fr})} seeds, mean ± std)\n",
+            "| method | axis | ρ(u, t-err) | ρ(u, r-err) | ρ(u, distance) | AUROC far vs test | AUSE t (m) |"
+            " ρ(u, t-err) err<thr |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
         for method in _methods_in(fr, cfg):
             mr = [r["methods"][method] for r in fr if method in r["methods"]]
             for axis in cfg.ood_families:
@@ -361,18 +409,29 @@ def _tables(runs: list[dict], cfg: BenchmarkConfig) -> str:
                 if not ax:
                     continue
                 g = lambda k: mean_std([a[k] for a in ax])  # noqa: E731
-                lines.append(f"| {method} | {axis} | {g('rho_t')} | {g('rho_r')} | {g('rho_dist')} | {g('auroc')} | "
-                             f"{g('ause_t')} | {g('rho_t_filtered')} |")
-        lines += ["", "| method | median t-err test (m) | median r-err test (°) | AUROC pooled OOD | mode share | "
-                  "modes covered / total | #u > 1e3 |", "|---|---|---|---|---|---|---|"]
+                lines.append(
+                    f"| {method} | {axis} | {g('rho_t')} | {g('rho_r')} | {g('rho_dist')} | {g('auroc')} | "
+                    f"{g('ause_t')} | {g('rho_t_filtered')} |"
+                )
+        lines += [
+            "",
+            "| method | median t-err test (m) | median r-err test (°) | AUROC pooled OOD | mode share | "
+            "modes covered / total | #u > 1e3 |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for method in _methods_in(fr, cfg):
             mr = [r["methods"][method] for r in fr if method in r["methods"]]
             g = lambda k: mean_std([m.get(k) for m in mr])  # noqa: E731
-            modes = (f"{mean_std([m.get('modes_covered') for m in mr])} / {mean_std([m.get('modes_total') for m in mr])}"
-                     if "modes_total" in mr[0] else "n/a")
-            lines.append(f"| {method} | {g('median_t_err_m')} | {g('median_r_err_deg')} | {g('auroc_pooled')} | "
-                         f"{g('mode_share') if 'mode_share' in mr[0] else 'n/a'} | {modes} | "
-                         f"{sum(m['n_uncertainty_over_1e3'] for m in mr)} |")
+            modes = (
+                f"{mean_std([m.get('modes_covered') for m in mr])} / {mean_std([m.get('modes_total') for m in mr])}"
+                if "modes_total" in mr[0]
+                else "n/a"
+            )
+            lines.append(
+                f"| {method} | {g('median_t_err_m')} | {g('median_r_err_deg')} | {g('auroc_pooled')} | "
+                f"{g('mode_share') if 'mode_share' in mr[0] else 'n/a'} | {modes} | "
+                f"{sum(m['n_uncertainty_over_1e3'] for m in mr)} |"
+            )
     return "\n".join(lines)
 
 
@@ -413,12 +472,14 @@ def main(cfg: BenchmarkConfig, progress: bool = True) -> Path:
                         raw_train = extract_features(feat_model, train_img)
                         raw_eval = extract_features(feat_model, frames["images"])
                     result = meth.fit(None, train_T, raw_features=raw_train, train_cfg=tcfg, model_cfg=m_cfg)
-                    pred = meth.predict(raw_features=raw_eval, n_samples=cfg.samples,
-                                        generator=torch.Generator().manual_seed(seed))
+                    pred = meth.predict(
+                        raw_features=raw_eval, n_samples=cfg.samples, generator=torch.Generator().manual_seed(seed)
+                    )
                 else:
                     result = meth.fit(train_img, train_T, train_cfg=tcfg, model_cfg=m_cfg)
-                    pred = meth.predict(frames["images"], n_samples=cfg.samples,
-                                        generator=torch.Generator().manual_seed(seed))
+                    pred = meth.predict(
+                        frames["images"], n_samples=cfg.samples, generator=torch.Generator().manual_seed(seed)
+                    )
                 ev = _evaluate(pred, frames, cfg, method, scene, family in AMBIGUOUS)
                 if method == "cvae":
                     ev["final_kl"] = result.final.get("kl")
@@ -436,8 +497,10 @@ def main(cfg: BenchmarkConfig, progress: bool = True) -> Path:
                 from reloc.methods import Prediction
 
                 test = frames["family"] == "test"
-                signals = [np.nan_to_num(preds[k].uncertainty.double().numpy(), nan=1e9, posinf=1e9, neginf=-1e9)
-                           for k in ("cvae", "hrapr")]
+                signals = [
+                    np.nan_to_num(preds[k].uncertainty.double().numpy(), nan=1e9, posinf=1e9, neginf=-1e9)
+                    for k in ("cvae", "hrapr")
+                ]
                 combos = {"cvae+hrapr": (standardized_sum(signals, test), None)}
                 if len(set(frames["family"][~test])) >= 2:  # leave-one-axis-out needs two OOD axes
                     combos["cvae+hrapr-learned"] = cross_fitted_logistic(signals, frames["family"], seed=seed)
@@ -446,23 +509,39 @@ def main(cfg: BenchmarkConfig, progress: bool = True) -> Path:
                     run["methods"][key] = _evaluate(comb, frames, cfg, "cvae", scene, family in AMBIGUOUS)
                     if w is not None:
                         run["methods"][key]["weights_cvae_hrapr_bias"] = [float(x) for x in w]
-                    logger.info("%s seed %d %s: AUROC pooled %.2f", family, seed, key, run["methods"][key]["auroc_pooled"])
+                    logger.info(
+                        "%s seed %d %s: AUROC pooled %.2f", family, seed, key, run["methods"][key]["auroc_pooled"]
+                    )
             if cfg.store_frames:  # per-frame values, for analyses after the fact
-                run["frames"] = {"family": frames["family"].tolist(), "level": np.asarray(frames["level"]).tolist(),
-                                 "uncertainty": {k: [x if math.isfinite(x) else None for x in p.uncertainty.double().tolist()]
-                                                 for k, p in preds.items()}}  # non-finite -> null (valid JSON)
+                run["frames"] = {
+                    "family": frames["family"].tolist(),
+                    "level": np.asarray(frames["level"]).tolist(),
+                    "uncertainty": {
+                        k: [x if math.isfinite(x) else None for x in p.uncertainty.double().tolist()]
+                        for k, p in preds.items()
+                    },
+                }  # non-finite -> null (valid JSON)
             run["seconds"] = time.perf_counter() - t0
             runs.append(run)
             if cfg.numbing and numbing is None:
                 feat_model = CVAE(mcfg)
                 numbing = _numbing(scene, renderer, fitted, lambda im: extract_features(feat_model, im), cfg, out)
-            _write(out / "results.json", {"config": asdict(cfg), "runs": runs, "numbing": numbing,
-                                          "wall_seconds": time.perf_counter() - t_start})
+            _write(
+                out / "results.json",
+                {
+                    "config": asdict(cfg),
+                    "runs": runs,
+                    "numbing": numbing,
+                    "wall_seconds": time.perf_counter() - t_start,
+                },
+            )
     tables = _tables(runs, cfg)
     wall = time.perf_counter() - t_start
-    header = (f"# Uncertainty benchmark\n\nseeds {list(cfg.seeds)}, families {list(cfg.families)}, "
-              f"{cfg.image_size} px, {cfg.train_frames} training frames, {cfg.iterations} iterations, "
-              f"CVAE N = M = {cfg.n}/{cfg.m}, wall time {wall / 60:.1f} min on {torch.get_num_threads()} threads.\n")
+    header = (
+        f"# Uncertainty benchmark\n\nseeds {list(cfg.seeds)}, families {list(cfg.families)}, "
+        f"{cfg.image_size} px, {cfg.train_frames} training frames, {cfg.iterations} iterations, "
+        f"CVAE N = M = {cfg.n}/{cfg.m}, wall time {wall / 60:.1f} min on {torch.get_num_threads()} threads.\n"
+    )
     numbing_md = _numbing_table(numbing) if numbing else ""
     (out / "tables.md").write_text(header + tables + "\n" + numbing_md + "\n")
     _write(out / "results.json", {"config": asdict(cfg), "runs": runs, "numbing": numbing, "wall_seconds": wall})
@@ -471,17 +550,23 @@ def main(cfg: BenchmarkConfig, progress: bool = True) -> Path:
 
 
 def _numbing_table(numbing: dict) -> str:
-    lines = ["\n### Numbing (first family, first seed): where uncertainty stops growing\n",
-             "| axis | method | saturates at (distance) | ρ(u, t-err) | ρ(u, t-err), err < thr (n kept) |",
-             "|---|---|---|---|---|"]
+    lines = [
+        "\n### Numbing (first family, first seed): where uncertainty stops growing\n",
+        "| axis | method | saturates at (distance) | ρ(u, t-err) | ρ(u, t-err), err < thr (n kept) |",
+        "|---|---|---|---|---|",
+    ]
     for axis, r in numbing.items():
         for name, pm in r["methods"].items():
             sat = "keeps growing" if pm["saturates_at"] is None else f"{pm['saturates_at']:.2f}"
-            lines.append(f"| {axis} | {name} | {sat} | {pm['rho_t']:.2f} | {pm['rho_t_filtered']:.2f} ({pm['n_kept']}/{pm['n']}) |")
+            lines.append(
+                f"| {axis} | {name} | {sat} | {pm['rho_t']:.2f} | {pm['rho_t_filtered']:.2f} ({pm['n_kept']}/{pm['n']}) |"
+            )
     return "\n".join(lines)
 
 
 def _write(path: Path, obj: Any) -> None:
     tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(obj, indent=1, default=lambda x: None if isinstance(x, float) and not math.isfinite(x) else str(x)))
+    tmp.write_text(
+        json.dumps(obj, indent=1, default=lambda x: None if isinstance(x, float) and not math.isfinite(x) else str(x))
+    )
     os.replace(tmp, path)

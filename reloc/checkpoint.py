@@ -17,8 +17,8 @@ from __future__ import annotations
 import logging
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import torch
 from torch import nn
@@ -28,8 +28,15 @@ from reloc.config import ModelConfig
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["save_checkpoint", "load_checkpoint", "CheckpointError", "MODEL_KINDS", "register_model_kind",
-           "FORMAT", "FORMAT_VERSION"]
+__all__ = [
+    "save_checkpoint",
+    "load_checkpoint",
+    "CheckpointError",
+    "MODEL_KINDS",
+    "register_model_kind",
+    "FORMAT",
+    "FORMAT_VERSION",
+]
 
 FORMAT = "cvae-reloc-checkpoint"
 FORMAT_VERSION = 1
@@ -107,13 +114,17 @@ def read_checkpoint(path: str | Path) -> dict:
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:
-        raise CheckpointError(f"{path} is not a readable cvae-reloc checkpoint (corrupt or wrong file): "
-                              f"{type(e).__name__}: {str(e)[:200]}") from e
+        raise CheckpointError(
+            f"{path} is not a readable cvae-reloc checkpoint (corrupt or wrong file): "
+            f"{type(e).__name__}: {str(e)[:200]}"
+        ) from e
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a cvae-reloc checkpoint (missing format tag {FORMAT!r})")
     version = blob.get("format_version")
     if not isinstance(version, int) or version > FORMAT_VERSION:
-        raise CheckpointError(f"{path} has checkpoint format version {version!r}; this cvae-reloc reads <= {FORMAT_VERSION}")
+        raise CheckpointError(
+            f"{path} has checkpoint format version {version!r}; this cvae-reloc reads <= {FORMAT_VERSION}"
+        )
     for key in ("kind", "model_config", "state_dict"):
         if key not in blob:
             raise CheckpointError(f"{path} is missing {key!r}")
@@ -136,8 +147,9 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device | None = 
     if not blob.get("backbone_stored", True):
         missing = [k for k in missing if not k.startswith("backbone.")]
     if missing or unexpected:
-        raise CheckpointError(f"{path}: weights do not match the {kind} architecture "
-                              f"(missing {missing[:5]}, unexpected {unexpected[:5]})")
+        raise CheckpointError(
+            f"{path}: weights do not match the {kind} architecture (missing {missing[:5]}, unexpected {unexpected[:5]})"
+        )
     fp = blob.get("backbone_fingerprint")
     if fp is not None and backbone_fingerprint(model.backbone) != fp:
         raise CheckpointError(

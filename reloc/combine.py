@@ -69,8 +69,14 @@ def fit_logistic(X: np.ndarray, y: np.ndarray, l2: float = 1e-2, iterations: int
     return w
 
 
-def cross_fitted_logistic(signals: list[np.ndarray], family: np.ndarray, in_dist: str = "test",
-                          n_folds: int = 2, seed: int = 0, l2: float = 1e-2) -> tuple[np.ndarray, np.ndarray]:
+def cross_fitted_logistic(
+    signals: list[np.ndarray],
+    family: np.ndarray,
+    in_dist: str = "test",
+    n_folds: int = 2,
+    seed: int = 0,
+    l2: float = 1e-2,
+) -> tuple[np.ndarray, np.ndarray]:
     """Leave-one-OOD-axis-out, cross-fitted logistic combination of ``signals`` (each (n,)).
 
     family: (n,) labels; frames labelled ``in_dist`` are in-distribution (class 0), every other label

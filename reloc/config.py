@@ -8,7 +8,7 @@ is for unit tests. Choices the paper does not make are marked [ours] and exposed
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 __all__ = ["ModelConfig", "TrainConfig", "PRESETS", "get_preset"]
 
@@ -113,7 +113,7 @@ class ModelConfig:
     def encoder_width(self) -> int:
         return self.encoder_hidden_dim or self.hidden_dim
 
-    def replace(self, **changes) -> "ModelConfig":
+    def replace(self, **changes) -> ModelConfig:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
@@ -122,7 +122,7 @@ class ModelConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "ModelConfig":
+    def from_dict(cls, d: dict) -> ModelConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - known
         if unknown:
@@ -188,14 +188,14 @@ class TrainConfig:
             return 1.0
         return min(1.0, (iteration - self.kl_warmup_iters + 1) / self.kl_ramp_iters)
 
-    def replace(self, **changes) -> "TrainConfig":
+    def replace(self, **changes) -> TrainConfig:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "TrainConfig":
+    def from_dict(cls, d: dict) -> TrainConfig:
         return cls(**d)
 
 
@@ -214,24 +214,46 @@ PRESETS: dict[str, Preset] = {
         "AdamW 1e-4 / 1e-2, batch 128, 30k iterations, KL weight 0 for 10k then ramp over 10k",
     ),
     "cpu": Preset(
-        ModelConfig(
-            freeze_backbone=True, image_size=128, resize_shorter=128, hidden_dim=256, encoder_hidden_dim=256
-        ),
+        ModelConfig(freeze_backbone=True, image_size=128, resize_shorter=128, hidden_dim=256, encoder_hidden_dim=256),
         TrainConfig(
-            iterations=2000, batch_size=64, lr=1e-3, mc_samples=8, kl_warmup_iters=0, kl_ramp_iters=600,
-            free_bits=2.0, lr_schedule="cosine", grad_clip=10.0, augment=False, cache_features=True, log_every=250,
+            iterations=2000,
+            batch_size=64,
+            lr=1e-3,
+            mc_samples=8,
+            kl_warmup_iters=0,
+            kl_ramp_iters=600,
+            free_bits=2.0,
+            lr_schedule="cosine",
+            grad_clip=10.0,
+            augment=False,
+            cache_features=True,
+            log_every=250,
         ),
         "2-core CPU: frozen seeded random ResNet-18 at 128 px with cached features, MLPs 5x256, "
         "K=8, AdamW 1e-3 cosine, 2000 iterations, free bits 2 nats (see README for why)",
     ),
     "tiny": Preset(
         ModelConfig(
-            backbone="small_cnn", freeze_backbone=True, image_size=32, resize_shorter=32,
-            hidden_dim=64, num_layers=3, skip_layer=2,
+            backbone="small_cnn",
+            freeze_backbone=True,
+            image_size=32,
+            resize_shorter=32,
+            hidden_dim=64,
+            num_layers=3,
+            skip_layer=2,
         ),
         TrainConfig(
-            iterations=200, batch_size=32, lr=3e-3, mc_samples=4, kl_warmup_iters=0, kl_ramp_iters=50,
-            free_bits=0.0, lr_schedule="cosine", augment=False, cache_features=True, log_every=50,
+            iterations=200,
+            batch_size=32,
+            lr=3e-3,
+            mc_samples=4,
+            kl_warmup_iters=0,
+            kl_ramp_iters=50,
+            free_bits=0.0,
+            lr_schedule="cosine",
+            augment=False,
+            cache_features=True,
+            log_every=50,
         ),
         "unit tests: small CNN, 32 px, MLPs 3x64",
     ),

@@ -31,8 +31,14 @@ class LatentCollapseWarning(UserWarning):
 
 
 @torch.no_grad()
-def latent_diagnostics(model, features: torch.Tensor, world_from_cam: torch.Tensor, *, n_z: int = 16,
-                       generator: torch.Generator | None = None) -> dict:
+def latent_diagnostics(
+    model,
+    features: torch.Tensor,
+    world_from_cam: torch.Tensor,
+    *,
+    n_z: int = 16,
+    generator: torch.Generator | None = None,
+) -> dict:
     """features: (B, F) normalised, world_from_cam: (B, 4, 4) -> dict of floats / lists."""
     from reloc.model import discrete_kl_to_uniform
 
@@ -47,8 +53,10 @@ def latent_diagnostics(model, features: torch.Tensor, world_from_cam: torch.Tens
         kl = kl + kl_c
         confident = torch.softmax(logits, -1).max(-1)
         used = torch.bincount(confident.indices[confident.values > 0.75], minlength=C)
-        extra = {"kl_discrete": float(kl_c.mean()),  # values of c that q(c|y) picks (q > 0.75) for >= 1 % of poses
-                 "components_used": int((used >= max(1, 0.01 * logits.shape[0])).sum())}
+        extra = {
+            "kl_discrete": float(kl_c.mean()),  # values of c that q(c|y) picks (q > 0.75) for >= 1 % of poses
+            "components_used": int((used >= max(1, 0.01 * logits.shape[0])).sum()),
+        }
     z = model.sample_latent((features.shape[0], n_z), like=features, generator=generator)
     cache = model.decoder.precompute(features)
     y_z = model.decode(features, z, cache)
@@ -82,10 +90,12 @@ def check_collapse(diag: dict, *, kl_floor: float = 0.05, warn: bool = True) -> 
     sigma_r_deg = (sig["rx"] + sig["ry"] + sig["rz"]) / 3 * 180 / 3.141592653589793
     collapsed = diag["kl"] < kl_floor
     if collapsed and warn:
-        msg = (f"latent collapse: KL = {diag['kl']:.4f} nats, z moves poses by {diag['z_sensitivity_m']*1000:.1f} mm / "
-               f"{diag['z_sensitivity_deg']:.3f} deg against a learned noise of {sigma_t:.3f} m / {sigma_r_deg:.2f} deg. "
-               "The epistemic score will be (nearly) constant. Use free bits (TrainConfig.free_bits, e.g. 2-4 nats) "
-               "or train on a scene with ambiguity.")
+        msg = (
+            f"latent collapse: KL = {diag['kl']:.4f} nats, z moves poses by {diag['z_sensitivity_m'] * 1000:.1f} mm / "
+            f"{diag['z_sensitivity_deg']:.3f} deg against a learned noise of {sigma_t:.3f} m / {sigma_r_deg:.2f} deg. "
+            "The epistemic score will be (nearly) constant. Use free bits (TrainConfig.free_bits, e.g. 2-4 nats) "
+            "or train on a scene with ambiguity."
+        )
         logger.warning(msg)
         warnings.warn(msg, LatentCollapseWarning, stacklevel=2)
     return collapsed

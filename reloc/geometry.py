@@ -234,9 +234,15 @@ def quaternion_wxyz_to_matrix(q_wxyz: torch.Tensor) -> torch.Tensor:
     w, x, y, z = q.unbind(-1)
     m = torch.stack(
         [
-            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - w * z),
+            2 * (x * z + w * y),
+            2 * (x * y + w * z),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - w * x),
+            2 * (x * z - w * y),
+            2 * (y * z + w * x),
+            1 - 2 * (x * x + y * y),
         ],
         dim=-1,
     )
@@ -254,9 +260,7 @@ def matrix_to_quaternion_wxyz(R: torch.Tensor) -> torch.Tensor:
     m01, m02, m10 = R[..., 0, 1], R[..., 0, 2], R[..., 1, 0]
     m12, m20, m21 = R[..., 1, 2], R[..., 2, 0], R[..., 2, 1]
     # 4|q_i|^2 for i = w, x, y, z
-    sq = torch.stack(
-        [1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], dim=-1
-    )
+    sq = torch.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], dim=-1)
     d = 2 * torch.sqrt(torch.clamp(sq, min=1e-12))  # 4|q_i| (safe)
     cand = torch.stack(
         [

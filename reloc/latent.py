@@ -61,7 +61,9 @@ class GaussianPosterior:
         return 0.5 * (var + self.mu * self.mu - 1 - torch.log(var))
 
 
-def posterior_from_params(params: torch.Tensor, latent_dim: int, logvar_range: tuple[float, float]) -> GaussianPosterior:
+def posterior_from_params(
+    params: torch.Tensor, latent_dim: int, logvar_range: tuple[float, float]
+) -> GaussianPosterior:
     """Encoder output (..., num_posterior_params(D)) -> GaussianPosterior."""
     lo, hi = logvar_range
     D = latent_dim

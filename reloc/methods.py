@@ -41,8 +41,18 @@ from reloc.train import TrainResult, extract_features
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["Prediction", "UncertaintyMethod", "CVAEMethod", "BPNMethod", "RVLMethod", "HRAPRMethod",
-           "UNCERTAINTY_METHODS", "get_method", "make_method", "load_method"]
+__all__ = [
+    "Prediction",
+    "UncertaintyMethod",
+    "CVAEMethod",
+    "BPNMethod",
+    "RVLMethod",
+    "HRAPRMethod",
+    "UNCERTAINTY_METHODS",
+    "get_method",
+    "make_method",
+    "load_method",
+]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -69,15 +79,16 @@ class Prediction:
         B = self.point.shape[0]
         if self.uncertainty.shape != (B,):
             raise ValueError(f"uncertainty must have shape ({B},), got {tuple(self.uncertainty.shape)}")
-        if self.samples is not None and (self.samples.dim() != 4 or self.samples.shape[0] != B
-                                         or self.samples.shape[-2:] != (4, 4)):
+        if self.samples is not None and (
+            self.samples.dim() != 4 or self.samples.shape[0] != B or self.samples.shape[-2:] != (4, 4)
+        ):
             raise ValueError(f"samples must have shape ({B}, S, 4, 4), got {tuple(self.samples.shape)}")
 
     def __len__(self) -> int:
         return self.point.shape[0]
 
     @classmethod
-    def cat(cls, parts: list["Prediction"]) -> "Prediction":
+    def cat(cls, parts: list[Prediction]) -> Prediction:
         """Concatenate the predictions of consecutive batches."""
         if not parts:
             raise ValueError("nothing to concatenate")
@@ -85,10 +96,13 @@ class Prediction:
         extras = {k: torch.cat([p.extras[k] for p in parts]) for k in parts[0].extras}
         return cls(torch.cat([p.point for p in parts]), torch.cat([p.uncertainty for p in parts]), samples, extras)
 
-    def cpu(self) -> "Prediction":
-        return Prediction(self.point.cpu(), self.uncertainty.cpu(),
-                          None if self.samples is None else self.samples.cpu(),
-                          {k: v.cpu() for k, v in self.extras.items()})
+    def cpu(self) -> Prediction:
+        return Prediction(
+            self.point.cpu(),
+            self.uncertainty.cpu(),
+            None if self.samples is None else self.samples.cpu(),
+            {k: v.cpu() for k, v in self.extras.items()},
+        )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -96,7 +110,9 @@ class Prediction:
 
 
 def _as_poses(world_from_cam: Any, n: int | None = None) -> torch.Tensor:
-    poses = torch.as_tensor(np.asarray(world_from_cam) if not isinstance(world_from_cam, torch.Tensor) else world_from_cam)
+    poses = torch.as_tensor(
+        np.asarray(world_from_cam) if not isinstance(world_from_cam, torch.Tensor) else world_from_cam
+    )
     if poses.dim() != 3 or poses.shape[-2:] != (4, 4):
         raise ValueError(f"world_from_cam must have shape (N, 4, 4), got {tuple(poses.shape)}")
     if n is not None and poses.shape[0] != n:
@@ -157,9 +173,17 @@ class UncertaintyMethod:
 
     # -- training --------------------------------------------------------------------------------
 
-    def fit(self, images: Any, world_from_cam: Any, *, raw_features: torch.Tensor | None = None,
-            train_cfg: TrainConfig | None = None, model_cfg: ModelConfig | None = None, progress: bool = False,
-            device: str | torch.device | None = None) -> TrainResult:
+    def fit(
+        self,
+        images: Any,
+        world_from_cam: Any,
+        *,
+        raw_features: torch.Tensor | None = None,
+        train_cfg: TrainConfig | None = None,
+        model_cfg: ModelConfig | None = None,
+        progress: bool = False,
+        device: str | torch.device | None = None,
+    ) -> TrainResult:
         """Build a fresh model from ``model_cfg`` and train it on (image, pose) pairs.
 
         images: uint8 (N, H, W, 3) or float (N, 3, H, W) (may be None when ``raw_features`` are given
@@ -209,8 +233,15 @@ class UncertaintyMethod:
         _check_images(images)
         return extract_features(model, images, batch_size or self.batch_size, progress)
 
-    def predict(self, images: Any = None, *, raw_features: torch.Tensor | None = None, n_samples: int = 100,
-                generator: torch.Generator | None = None, progress: bool = False) -> Prediction:
+    def predict(
+        self,
+        images: Any = None,
+        *,
+        raw_features: torch.Tensor | None = None,
+        n_samples: int = 100,
+        generator: torch.Generator | None = None,
+        progress: bool = False,
+    ) -> Prediction:
         """Pose estimates and uncertainties for B images (or their raw backbone features), in batches
         of ``batch_size`` images. Outputs live on the CPU."""
         from tqdm.auto import tqdm
@@ -224,7 +255,9 @@ class UncertaintyMethod:
             if not model.config.freeze_backbone:
                 raise ValueError("raw_features need a frozen backbone; pass images")
             if raw_features.dim() != 2 or raw_features.shape[1] != model.feature_dim:
-                raise ValueError(f"raw_features must have shape (B, {model.feature_dim}), got {tuple(raw_features.shape)}")
+                raise ValueError(
+                    f"raw_features must have shape (B, {model.feature_dim}), got {tuple(raw_features.shape)}"
+                )
             if not torch.isfinite(raw_features).all():
                 raise ValueError("raw_features contain NaN or inf")
             n = raw_features.shape[0]
@@ -257,7 +290,9 @@ class UncertaintyMethod:
         return model.save(path, meta={**(meta or {}), "method": self.name, "method_options": self.options()})
 
     @classmethod
-    def load(cls, path: str | Path, map_location: str | torch.device | None = None, **options: Any) -> "UncertaintyMethod":
+    def load(
+        cls, path: str | Path, map_location: str | torch.device | None = None, **options: Any
+    ) -> UncertaintyMethod:
         """Rebuild the method from a checkpoint written by :meth:`save` (or by ``model.save``)."""
         from reloc.checkpoint import CheckpointError, load_checkpoint, read_checkpoint
 
@@ -266,7 +301,9 @@ class UncertaintyMethod:
         method = cls(**{**stored, **options})
         model = load_checkpoint(path, map_location)
         if model.kind != cls.model_kind:
-            raise CheckpointError(f"{path} holds a {model.kind!r} model, not the {cls.model_kind!r} model of {cls.name}")
+            raise CheckpointError(
+                f"{path} holds a {model.kind!r} model, not the {cls.model_kind!r} model of {cls.name}"
+            )
         method.model = model
         method._attach()
         return method
@@ -288,8 +325,9 @@ class CVAEMethod(UncertaintyMethod):
     name = "cvae"
     model_kind = "cvae"
 
-    def __init__(self, *, n: int = 100, m: int = 100, max_rows: int = 65536, batch_size: int = 64,
-                 aggregate: str = "mean") -> None:
+    def __init__(
+        self, *, n: int = 100, m: int = 100, max_rows: int = 65536, batch_size: int = 64, aggregate: str = "mean"
+    ) -> None:
         super().__init__(batch_size=batch_size)
         if n < 1 or m < 1:
             raise ValueError(f"n and m must be >= 1, got {n}, {m}")
@@ -314,9 +352,15 @@ class CVAEMethod(UncertaintyMethod):
         from reloc.model import medoid_pose
 
         feats = self._features(images, raw_features)
-        score, samples, _ = self.model.epistemic_score(n=self.n, m=self.m, features=feats, generator=generator,
-                                                       return_samples=True, max_rows=self.max_rows,
-                                                       aggregate=self.aggregate)
+        score, samples, _ = self.model.epistemic_score(
+            n=self.n,
+            m=self.m,
+            features=feats,
+            generator=generator,
+            return_samples=True,
+            max_rows=self.max_rows,
+            aggregate=self.aggregate,
+        )
         if n_samples != self.n:
             samples = self.model.sample_poses(n=n_samples, features=feats, generator=generator)
         return Prediction(medoid_pose(samples), -score, samples, {"score": score})
@@ -325,8 +369,9 @@ class CVAEMethod(UncertaintyMethod):
 class _PassMethod(UncertaintyMethod):
     """Shared by BPN and RVL: T stochastic passes -> mean pose and pass uncertainty."""
 
-    def __init__(self, *, passes: int | None = None, uncertainty: str = "nll", ridge: float = 1e-6,
-                 batch_size: int = 64) -> None:
+    def __init__(
+        self, *, passes: int | None = None, uncertainty: str = "nll", ridge: float = 1e-6, batch_size: int = 64
+    ) -> None:
         from reloc.baselines.passes import PASS_UNCERTAINTIES
 
         super().__init__(batch_size=batch_size)
@@ -350,8 +395,9 @@ class _PassMethod(UncertaintyMethod):
     def _train(self, images, poses, raw_features, train_cfg, progress):
         from reloc.baselines import train_regressor
 
-        return train_regressor(self.model, poses, images=images, raw_features=raw_features, cfg=train_cfg,
-                               progress=progress)
+        return train_regressor(
+            self.model, poses, images=images, raw_features=raw_features, cfg=train_cfg, progress=progress
+        )
 
     def _from_passes(self, passes: torch.Tensor) -> Prediction:
         from reloc.baselines.passes import pass_uncertainty
@@ -367,8 +413,15 @@ class BPNMethod(_PassMethod):
     name = "bpn"
     model_kind = "bpn"
 
-    def __init__(self, *, dropout: float | None = None, passes: int | None = None, uncertainty: str = "nll",
-                 ridge: float = 1e-6, batch_size: int = 64) -> None:
+    def __init__(
+        self,
+        *,
+        dropout: float | None = None,
+        passes: int | None = None,
+        uncertainty: str = "nll",
+        ridge: float = 1e-6,
+        batch_size: int = 64,
+    ) -> None:
         super().__init__(passes=passes, uncertainty=uncertainty, ridge=ridge, batch_size=batch_size)
         if dropout is not None and not 0.0 < dropout < 1.0:
             raise ValueError(f"dropout must be in (0, 1), got {dropout}")
@@ -385,8 +438,9 @@ class BPNMethod(_PassMethod):
 
     def _predict_batch(self, images, raw_features, n_samples, generator):
         feats = self._features(images, raw_features)
-        return self._from_passes(self.model.sample_passes(features=feats, passes=self._n_passes(n_samples),
-                                                          generator=generator))
+        return self._from_passes(
+            self.model.sample_passes(features=feats, passes=self._n_passes(n_samples), generator=generator)
+        )
 
 
 class RVLMethod(_PassMethod):
@@ -397,8 +451,17 @@ class RVLMethod(_PassMethod):
     model_kind = "rvl"
     accepts_features = False
 
-    def __init__(self, *, pixel_dropout: float = 0.1, train_masks: int = 8, passes: int | None = None,
-                 uncertainty: str = "nll", ridge: float = 1e-6, chunk: int = 256, batch_size: int = 64) -> None:
+    def __init__(
+        self,
+        *,
+        pixel_dropout: float = 0.1,
+        train_masks: int = 8,
+        passes: int | None = None,
+        uncertainty: str = "nll",
+        ridge: float = 1e-6,
+        chunk: int = 256,
+        batch_size: int = 64,
+    ) -> None:
         super().__init__(passes=passes, uncertainty=uncertainty, ridge=ridge, batch_size=batch_size)
         if not 0.0 < pixel_dropout < 1.0:
             raise ValueError(f"pixel_dropout must be in (0, 1), got {pixel_dropout}")
@@ -407,14 +470,19 @@ class RVLMethod(_PassMethod):
         self.pixel_dropout, self.train_masks, self.chunk = pixel_dropout, train_masks, chunk
 
     def options(self) -> dict[str, Any]:
-        return {**super().options(), "pixel_dropout": self.pixel_dropout, "train_masks": self.train_masks,
-                "chunk": self.chunk}
+        return {
+            **super().options(),
+            "pixel_dropout": self.pixel_dropout,
+            "train_masks": self.train_masks,
+            "chunk": self.chunk,
+        }
 
     def _build(self, model_cfg):
         from reloc.baselines import RVLRegressor
 
-        return RVLRegressor(model_cfg.replace(dropout=0.0), pixel_dropout=self.pixel_dropout,
-                            train_masks=self.train_masks)
+        return RVLRegressor(
+            model_cfg.replace(dropout=0.0), pixel_dropout=self.pixel_dropout, train_masks=self.train_masks
+        )
 
     def _predict_batch(self, images, raw_features, n_samples, generator):
         passes = self.model.sample_passes(images, self._n_passes(n_samples), generator=generator, chunk=self.chunk)
@@ -430,8 +498,9 @@ class HRAPRMethod(UncertaintyMethod):
     name = "hrapr"
     model_kind = "hrapr"
 
-    def __init__(self, *, radius: float | None = 0.2, feature_space: str | None = "normalized",
-                 batch_size: int = 64) -> None:
+    def __init__(
+        self, *, radius: float | None = 0.2, feature_space: str | None = "normalized", batch_size: int = 64
+    ) -> None:
         from reloc.baselines.hrapr import FEATURE_SPACES
 
         super().__init__(batch_size=batch_size)
@@ -447,8 +516,9 @@ class HRAPRMethod(UncertaintyMethod):
     def _build(self, model_cfg):
         from reloc.baselines import HRAPRRegressor
 
-        return HRAPRRegressor(model_cfg.replace(dropout=0.0), radius=self.radius or 0.2,
-                              feature_space=self.feature_space or "normalized")
+        return HRAPRRegressor(
+            model_cfg.replace(dropout=0.0), radius=self.radius or 0.2, feature_space=self.feature_space or "normalized"
+        )
 
     def _attach(self) -> None:
         if self.radius is not None:
@@ -464,8 +534,9 @@ class HRAPRMethod(UncertaintyMethod):
         cached = model.config.freeze_backbone and (train_cfg.cache_features or raw_features is not None)
         if cached and raw_features is None:
             raw_features = extract_features(model, images, self.batch_size, progress)
-        result = train_regressor(model, poses, images=images, raw_features=raw_features if cached else None,
-                                 cfg=train_cfg, progress=progress)
+        result = train_regressor(
+            model, poses, images=images, raw_features=raw_features if cached else None, cfg=train_cfg, progress=progress
+        )
         # the feature bank: the final backbone's features of the training images
         bank = raw_features if cached else extract_features(model, images, self.batch_size, progress)
         model.build_bank(bank, poses)
@@ -500,8 +571,9 @@ def make_method(name: str, **options: Any) -> UncertaintyMethod:
     return get_method(name)(**options)
 
 
-def load_method(path: str | Path, name: str | None = None, map_location: str | torch.device | None = None,
-                **options: Any) -> UncertaintyMethod:
+def load_method(
+    path: str | Path, name: str | None = None, map_location: str | torch.device | None = None, **options: Any
+) -> UncertaintyMethod:
     """Load a method checkpoint; the method is taken from the checkpoint's meta (or its model kind)
     unless ``name`` is given."""
     from reloc.checkpoint import CheckpointError, read_checkpoint
@@ -510,6 +582,7 @@ def load_method(path: str | Path, name: str | None = None, map_location: str | t
         blob = read_checkpoint(path)
         name = (blob.get("meta") or {}).get("method") or blob["kind"]
         if name not in UNCERTAINTY_METHODS:
-            raise CheckpointError(f"{path}: model kind {name!r} is not an uncertainty method "
-                                  f"({sorted(UNCERTAINTY_METHODS)})")
+            raise CheckpointError(
+                f"{path}: model kind {name!r} is not an uncertainty method ({sorted(UNCERTAINTY_METHODS)})"
+            )
     return get_method(name).load(path, map_location, **options)

@@ -133,7 +133,9 @@ def closest_fraction_errors(
     samples = _poses(samples_world_from_cam, "samples_world_from_cam", 4)
     gt = _poses(gt_world_from_cam, "gt_world_from_cam", 3)
     if samples.shape[0] != gt.shape[0]:
-        raise ValueError(f"samples_world_from_cam has {samples.shape[0]} images but gt_world_from_cam has {gt.shape[0]}")
+        raise ValueError(
+            f"samples_world_from_cam has {samples.shape[0]} images but gt_world_from_cam has {gt.shape[0]}"
+        )
     n_samples = samples.shape[1]
     if n_samples == 0:
         raise ValueError("samples_world_from_cam has no samples (S = 0)")
@@ -209,9 +211,7 @@ def _tie_averaged(values: np.ndarray, keys: np.ndarray) -> np.ndarray:
     return (sums / counts)[inverse]
 
 
-def sparsification_curve(
-    uncertainty: Any, error: Any, n_bins: int = 20
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def sparsification_curve(uncertainty: Any, error: Any, n_bins: int = 20) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sparsification curve of an uncertainty and its oracle.
 
     uncertainty, error: (N,) -> fractions_removed: (n_bins,) = 0, 1/n_bins, ..., (n_bins-1)/n_bins;

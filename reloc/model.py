@@ -91,8 +91,9 @@ def prepare_images(images: Any, image_size: int, resize_shorter: int, device: to
     h, w = x.shape[-2:]
     if min(h, w) != resize_shorter:
         s = resize_shorter / min(h, w)
-        x = F.interpolate(x, size=(max(1, round(h * s)), max(1, round(w * s))), mode="bilinear",
-                          align_corners=False, antialias=True)
+        x = F.interpolate(
+            x, size=(max(1, round(h * s)), max(1, round(w * s))), mode="bilinear", align_corners=False, antialias=True
+        )
     h, w = x.shape[-2:]
     if (h, w) != (image_size, image_size):
         top, left = (h - image_size) // 2, (w - image_size) // 2
@@ -141,16 +142,31 @@ class CVAE(nn.Module):
         feat_dim = init_backbone_features(self, config, channels_last=True)  # ~15% faster convolutions on CPU
         D, C = config.latent_dim, config.latent_components
         enc_in = 9 + (feat_dim if config.encoder_uses_image else 0)
-        self.encoder = ResidualMLP(enc_in, num_posterior_params(D) + C, config.encoder_width, config.num_layers,
-                                   config.skip_layer, config.leaky_slope)
+        self.encoder = ResidualMLP(
+            enc_in,
+            num_posterior_params(D) + C,
+            config.encoder_width,
+            config.num_layers,
+            config.skip_layer,
+            config.leaky_slope,
+        )
         if config.z_fourier_features > 0:
             g = torch.Generator().manual_seed(config.backbone_seed + 7919)
-            self.register_buffer("z_freqs", config.z_fourier_scale * torch.randn(config.z_fourier_features, D, generator=g))
+            self.register_buffer(
+                "z_freqs", config.z_fourier_scale * torch.randn(config.z_fourier_features, D, generator=g)
+            )
         else:
             self.z_freqs = None
         z_in = D + 2 * config.z_fourier_features + C
-        self.decoder = ResidualMLP(feat_dim + z_in, 9, config.hidden_dim, config.num_layers, config.skip_layer,
-                                   config.leaky_slope, config.dropout)
+        self.decoder = ResidualMLP(
+            feat_dim + z_in,
+            9,
+            config.hidden_dim,
+            config.num_layers,
+            config.skip_layer,
+            config.leaky_slope,
+            config.dropout,
+        )
         if C:  # break the symmetry between the components: each c starts decoding to a different pose
             with torch.no_grad():
                 self.decoder.layers[0].weight[:, -C:] *= config.component_init_scale
@@ -170,7 +186,7 @@ class CVAE(nn.Module):
     def device(self) -> torch.device:
         return self.feature_mean.device
 
-    def train(self, mode: bool = True) -> "CVAE":
+    def train(self, mode: bool = True) -> CVAE:
         super().train(mode)
         if self.config.freeze_backbone:
             self.backbone.eval()  # a frozen backbone keeps its BatchNorm statistics
@@ -196,7 +212,9 @@ class CVAE(nn.Module):
         if self.config.bounded_translation:
             t_mean = torch.logit(t_mean.clamp(1e-3, 1 - 1e-3))
         U, _, Vh = torch.linalg.svd(wfc[:, :3, :3].mean(0))
-        R_mean = U @ torch.diag(torch.tensor([1.0, 1.0, torch.linalg.det(U @ Vh).sign().item()], device=self.device)) @ Vh
+        R_mean = (
+            U @ torch.diag(torch.tensor([1.0, 1.0, torch.linalg.det(U @ Vh).sign().item()], device=self.device)) @ Vh
+        )
         self.decoder.out.bias.copy_(torch.cat([t_mean, matrix_to_rotation_6d(R_mean)]))
 
     # ------------------------------------------------------------------------------------------
@@ -245,8 +263,9 @@ class CVAE(nn.Module):
             t_norm = torch.sigmoid(t_norm)
         return make_pose(rotation_6d_to_matrix(out[..., 3:]), self.normalizer.denormalize(t_norm))
 
-    def encode_full(self, world_from_cam: torch.Tensor,
-                    features: torch.Tensor | None = None) -> tuple[GaussianPosterior, torch.Tensor | None]:
+    def encode_full(
+        self, world_from_cam: torch.Tensor, features: torch.Tensor | None = None
+    ) -> tuple[GaussianPosterior, torch.Tensor | None]:
         """q(z | y [, x]) and the logits (..., C) of q(c | y [, x]) (None without a discrete latent)."""
         v = self.pose_to_input(world_from_cam.to(self.device, torch.float32))
         if self.config.encoder_uses_image:
@@ -268,8 +287,9 @@ class CVAE(nn.Module):
         """Size of the latent the decoder takes: D (+ C one-hot entries with a discrete latent)."""
         return self.config.latent_dim + self.config.latent_components
 
-    def sample_latent(self, shape: tuple[int, ...], *, like: torch.Tensor,
-                      generator: torch.Generator | None = None) -> torch.Tensor:
+    def sample_latent(
+        self, shape: tuple[int, ...], *, like: torch.Tensor, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
         """Prior draws of the decoder's latent: z ~ N(0, I) (..., D) [, one_hot(c), c ~ U{0..C-1}]. -> (*shape, D [+ C])."""
         z = randn((*shape, self.config.latent_dim), like=like, generator=generator)
         C = self.config.latent_components
@@ -285,8 +305,9 @@ class CVAE(nn.Module):
             return z
         S = z.shape[-2]
         onehot = torch.eye(C, dtype=z.dtype, device=z.device)[:, None, :].expand(C, S, C)
-        zc = torch.cat([z[..., None, :, :].expand(*z.shape[:-2], C, S, z.shape[-1]),
-                        onehot.expand(*z.shape[:-2], C, S, C)], dim=-1)
+        zc = torch.cat(
+            [z[..., None, :, :].expand(*z.shape[:-2], C, S, z.shape[-1]), onehot.expand(*z.shape[:-2], C, S, C)], dim=-1
+        )
         return zc.reshape(*z.shape[:-2], C * S, z.shape[-1] + C)
 
     def decode(self, features: torch.Tensor, z: torch.Tensor, cache=None) -> torch.Tensor:
@@ -310,8 +331,13 @@ class CVAE(nn.Module):
     # ------------------------------------------------------------------------------------------
     # objective
 
-    def elbo_terms(self, features: torch.Tensor, world_from_cam: torch.Tensor, mc_samples: int,
-                   generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+    def elbo_terms(
+        self,
+        features: torch.Tensor,
+        world_from_cam: torch.Tensor,
+        mc_samples: int,
+        generator: torch.Generator | None = None,
+    ) -> dict[str, torch.Tensor]:
         """Per-pair ELBO terms: recon = E_q[log p(y|z,x)] (K-sample MC), kl = KL(q || N(0, I)).
 
         features: (B, F), world_from_cam: (B, 4, 4). Returns dict of (B,) tensors plus the posterior.
@@ -337,8 +363,14 @@ class CVAE(nn.Module):
     # sampling and scoring API
 
     @torch.no_grad()
-    def sample_poses(self, images: Any = None, n: int = 100, *, features: torch.Tensor | None = None,
-                     generator: torch.Generator | None = None) -> torch.Tensor:
+    def sample_poses(
+        self,
+        images: Any = None,
+        n: int = 100,
+        *,
+        features: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
         """Pose samples y_hat_i = f(z_i, x), z_i ~ N(0, I): -> (B, n, 4, 4) world_from_cam."""
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
@@ -346,8 +378,15 @@ class CVAE(nn.Module):
         return self.decode(feats, self.sample_latent((feats.shape[0], n), like=feats, generator=generator))
 
     @torch.no_grad()
-    def point_estimate(self, images: Any = None, *, features: torch.Tensor | None = None, n: int = 100,
-                       generator: torch.Generator | None = None, samples: torch.Tensor | None = None) -> torch.Tensor:
+    def point_estimate(
+        self,
+        images: Any = None,
+        *,
+        features: torch.Tensor | None = None,
+        n: int = 100,
+        generator: torch.Generator | None = None,
+        samples: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """[ours] The medoid of n samples (the sample with the smallest summed distance to the others,
         distance = translation metres + rotation radians): robust to multi-modality. -> (B, 4, 4)."""
         if samples is None:
@@ -355,9 +394,16 @@ class CVAE(nn.Module):
         return medoid_pose(samples)
 
     @torch.no_grad()
-    def log_likelihood(self, world_from_cam: torch.Tensor, images: Any = None, m: int = 100, *,
-                       features: torch.Tensor | None = None, generator: torch.Generator | None = None,
-                       max_rows: int = 65536) -> torch.Tensor:
+    def log_likelihood(
+        self,
+        world_from_cam: torch.Tensor,
+        images: Any = None,
+        m: int = 100,
+        *,
+        features: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+        max_rows: int = 65536,
+    ) -> torch.Tensor:
         """Importance-sampled log p(y | x) (Eq. 3), proposal q(z | y):
 
             log p(y|x) ~= logsumexp_j [log p(y|z_j,x) + log p(z_j) - log q(z_j|y)] - log M,  z_j ~ q(z|y)
@@ -396,9 +442,18 @@ class CVAE(nn.Module):
         return ll[:, 0] if single else ll
 
     @torch.no_grad()
-    def epistemic_score(self, images: Any = None, n: int = 100, m: int = 100, *,
-                        features: torch.Tensor | None = None, generator: torch.Generator | None = None,
-                        return_samples: bool = False, max_rows: int = 65536, aggregate: str = "mean"):
+    def epistemic_score(
+        self,
+        images: Any = None,
+        n: int = 100,
+        m: int = 100,
+        *,
+        features: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+        return_samples: bool = False,
+        max_rows: int = 65536,
+        aggregate: str = "mean",
+    ):
         """score(x) = mean_i log p(y_hat_i | x), y_hat_i ~ p(y | x) (the model's own samples). -> (B,).
 
         Higher = more certain; epistemic uncertainty = -score. With ``return_samples`` also returns

@@ -70,9 +70,7 @@ class ResidualMLP(nn.Module):
         s0 = F.linear(context, self.skip.weight[:, :c], self.skip.bias) if self.skip is not None else None
         return a0, s0
 
-    def forward_cached(
-        self, cache: tuple[torch.Tensor, torch.Tensor | None], z: torch.Tensor
-    ) -> torch.Tensor:
+    def forward_cached(self, cache: tuple[torch.Tensor, torch.Tensor | None], z: torch.Tensor) -> torch.Tensor:
         """cache from :meth:`precompute` with leading shape (B, H); z: (B, S, Dz) -> (B, S, out_dim)."""
         a0, s0 = cache
         dz = z.shape[-1]

@@ -20,7 +20,7 @@ class TranslationNormalizer(nn.Module):
         self.register_buffer("scale", torch.ones(3) if scale is None else torch.as_tensor(scale, dtype=torch.float32))
 
     @classmethod
-    def fit(cls, world_from_cam: torch.Tensor, margin: float = 0.1, min_extent: float = 0.1) -> "TranslationNormalizer":
+    def fit(cls, world_from_cam: torch.Tensor, margin: float = 0.1, min_extent: float = 0.1) -> TranslationNormalizer:
         """world_from_cam: (N, 4, 4) training poses."""
         if world_from_cam.dim() != 3 or world_from_cam.shape[-2:] != (4, 4) or world_from_cam.shape[0] < 1:
             raise ValueError(f"world_from_cam must have shape (N, 4, 4) with N >= 1, got {tuple(world_from_cam.shape)}")

@@ -1,7 +1,7 @@
 """Training of the CVAE ELBO (METHOD.md §3) with diagnostics, and the ``reloc train`` stage.
 
-    result = train_cvae(model, world_from_cam, images=images, cfg=TrainConfig(...))
-    path = main(TrainRunConfig(data="outputs/corridor/train", out="outputs/model.pt", preset="cpu"))
+result = train_cvae(model, world_from_cam, images=images, cfg=TrainConfig(...))
+path = main(TrainRunConfig(data="outputs/corridor/train", out="outputs/model.pt", preset="cpu"))
 """
 
 from __future__ import annotations
@@ -11,9 +11,10 @@ import logging
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
@@ -24,8 +25,19 @@ from reloc.diagnostics import check_collapse, latent_diagnostics
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["train_cvae", "extract_features", "TrainResult", "training_poses", "make_optimizer", "optimizer_step",
-           "finish_training", "TrainRunConfig", "main", "pick_device", "set_threads"]
+__all__ = [
+    "train_cvae",
+    "extract_features",
+    "TrainResult",
+    "training_poses",
+    "make_optimizer",
+    "optimizer_step",
+    "finish_training",
+    "TrainRunConfig",
+    "main",
+    "pick_device",
+    "set_threads",
+]
 
 
 def pick_device(device: str | None = "auto") -> torch.device:
@@ -63,9 +75,14 @@ class TrainResult:
     collapsed: bool = False
 
     def to_dict(self) -> dict:
-        return {"history": self.history, "final": self.final, "seconds": self.seconds,
-                "ms_per_iter": self.ms_per_iter, "feature_seconds": self.feature_seconds,
-                "collapsed": self.collapsed}
+        return {
+            "history": self.history,
+            "final": self.final,
+            "seconds": self.seconds,
+            "ms_per_iter": self.ms_per_iter,
+            "feature_seconds": self.feature_seconds,
+            "collapsed": self.collapsed,
+        }
 
 
 def _lr_lambda(cfg: TrainConfig) -> Callable[[int], float]:
@@ -76,7 +93,9 @@ def _lr_lambda(cfg: TrainConfig) -> Callable[[int], float]:
 
 def training_poses(world_from_cam, device: torch.device) -> torch.Tensor:
     """Validated (N, 4, 4) float32 training poses on ``device``."""
-    poses = torch.as_tensor(np.asarray(world_from_cam) if not isinstance(world_from_cam, torch.Tensor) else world_from_cam)
+    poses = torch.as_tensor(
+        np.asarray(world_from_cam) if not isinstance(world_from_cam, torch.Tensor) else world_from_cam
+    )
     if poses.dim() != 3 or poses.shape[-2:] != (4, 4):
         raise ValueError(f"world_from_cam must have shape (N, 4, 4), got {tuple(poses.shape)}")
     if not torch.isfinite(poses).all():
@@ -94,8 +113,9 @@ def make_optimizer(model, cfg: TrainConfig):
 def optimizer_step(loss: torch.Tensor, params, opt, sched, cfg: TrainConfig, it: int) -> None:
     """One step: non-finite check, backward, optional gradient clipping, AdamW and schedule."""
     if not torch.isfinite(loss):
-        raise RuntimeError(f"non-finite loss at iteration {it} ({loss.item()}); lower the learning rate or "
-                           "enable grad_clip")
+        raise RuntimeError(
+            f"non-finite loss at iteration {it} ({loss.item()}); lower the learning rate or enable grad_clip"
+        )
     opt.zero_grad(set_to_none=True)
     loss.backward()
     if cfg.grad_clip:
@@ -113,9 +133,16 @@ def finish_training(model, result: TrainResult, t_train: float, cfg: TrainConfig
     result.final = result.history[-1] if result.history else {}
 
 
-def train_cvae(model, world_from_cam, *, images=None, raw_features: torch.Tensor | None = None,
-               cfg: TrainConfig | None = None, progress: bool = True,
-               callback: Callable[[int, dict], None] | None = None) -> TrainResult:
+def train_cvae(
+    model,
+    world_from_cam,
+    *,
+    images=None,
+    raw_features: torch.Tensor | None = None,
+    cfg: TrainConfig | None = None,
+    progress: bool = True,
+    callback: Callable[[int, dict], None] | None = None,
+) -> TrainResult:
     """Maximise the ELBO on (image, pose) pairs.
 
     world_from_cam: (N, 4, 4) training poses. images: uint8 (N, H, W, 3) (or float (N, 3, H, W));
@@ -138,7 +165,9 @@ def train_cvae(model, world_from_cam, *, images=None, raw_features: torch.Tensor
 
     t0 = time.perf_counter()
     if use_cache:
-        raw = raw_features.to(device) if raw_features is not None else extract_features(model, images, progress=progress)
+        raw = (
+            raw_features.to(device) if raw_features is not None else extract_features(model, images, progress=progress)
+        )
         if raw.shape[0] != N:
             raise ValueError(f"got {raw.shape[0]} feature rows for {N} poses")
         stats_raw = raw
@@ -162,7 +191,9 @@ def train_cvae(model, world_from_cam, *, images=None, raw_features: torch.Tensor
         with torch.no_grad():
             was = model.training
             model.eval()
-            f = model.features(images[diag_idx.cpu().numpy()] if isinstance(images, np.ndarray) else images[diag_idx.cpu()])
+            f = model.features(
+                images[diag_idx.cpu().numpy()] if isinstance(images, np.ndarray) else images[diag_idx.cpu()]
+            )
             model.train(was)
             return f
 
@@ -175,8 +206,11 @@ def train_cvae(model, world_from_cam, *, images=None, raw_features: torch.Tensor
             feats = feats_all[idx.to(device)]
         else:
             batch = images[idx.numpy()] if isinstance(images, np.ndarray) else images[idx]
-            x = augment_batch(batch, model.config.image_size, model.config.resize_shorter, device, gen_cpu) \
-                if cfg.augment else model.preprocess(batch)
+            x = (
+                augment_batch(batch, model.config.image_size, model.config.resize_shorter, device, gen_cpu)
+                if cfg.augment
+                else model.preprocess(batch)
+            )
             feats = model.normalize_features(model.backbone(x))
         terms = model.elbo_terms(feats, poses[idx.to(device)], cfg.mc_samples, gen_dev)
         recon, kl = terms["recon"].mean(), terms["kl"].mean()
@@ -186,17 +220,36 @@ def train_cvae(model, world_from_cam, *, images=None, raw_features: torch.Tensor
         optimizer_step(loss, params, opt, sched, cfg, it)
         if (it + 1) % cfg.log_every == 0 or it + 1 == cfg.iterations:
             model.eval()
-            d = latent_diagnostics(model, diag_features(), poses[diag_idx],
-                                   generator=torch.Generator(device=device).manual_seed(diag_gen_seed))
+            d = latent_diagnostics(
+                model,
+                diag_features(),
+                poses[diag_idx],
+                generator=torch.Generator(device=device).manual_seed(diag_gen_seed),
+            )
             model.train()
-            rec = {"iteration": it + 1, "beta": beta, "loss": float(loss.detach()), "recon": float(recon.detach()),
-                   "kl_batch": float(kl.detach()), "elbo": float((recon - kl).detach()), "lr": sched.get_last_lr()[0], **d}
+            rec = {
+                "iteration": it + 1,
+                "beta": beta,
+                "loss": float(loss.detach()),
+                "recon": float(recon.detach()),
+                "kl_batch": float(kl.detach()),
+                "elbo": float((recon - kl).detach()),
+                "lr": sched.get_last_lr()[0],
+                **d,
+            }
             result.history.append(rec)
             bar.set_postfix(elbo=f"{rec['elbo']:.2f}", kl=f"{d['kl']:.2f}", zsens=f"{d['z_sensitivity_m']:.3f}")
-            logger.info("it %d beta %.2f recon %.3f KL %.3f (per dim %s) z-sens %.3f m / %.2f deg sigma_t %s",
-                        it + 1, beta, float(recon.detach()), d["kl"], [round(v, 3) for v in d["kl_per_dim"]],
-                        d["z_sensitivity_m"], d["z_sensitivity_deg"],
-                        [round(d["sigma"][k], 3) for k in ("tx", "ty", "tz")])
+            logger.info(
+                "it %d beta %.2f recon %.3f KL %.3f (per dim %s) z-sens %.3f m / %.2f deg sigma_t %s",
+                it + 1,
+                beta,
+                float(recon.detach()),
+                d["kl"],
+                [round(v, 3) for v in d["kl_per_dim"]],
+                d["z_sensitivity_m"],
+                d["z_sensitivity_deg"],
+                [round(d["sigma"][k], 3) for k in ("tx", "ty", "tz")],
+            )
             if callback is not None:
                 callback(it + 1, rec)
     finish_training(model, result, t_train, cfg)
@@ -238,9 +291,15 @@ def main(run: TrainRunConfig) -> Path:
     model = model.to(device)
     result = train_cvae(model, torch.as_tensor(ds.world_from_cam), images=ds.images, cfg=tcfg, progress=run.progress)
     out = Path(run.out)
-    meta = {"train_config": tcfg.to_dict(), "preset": run.preset, "data": str(run.data),
-            "scene_config": getattr(ds, "scene_config", None) and _jsonable(ds.scene_config),
-            "final_diagnostics": result.final, "ms_per_iter": result.ms_per_iter, "collapsed": result.collapsed}
+    meta = {
+        "train_config": tcfg.to_dict(),
+        "preset": run.preset,
+        "data": str(run.data),
+        "scene_config": getattr(ds, "scene_config", None) and _jsonable(ds.scene_config),
+        "final_diagnostics": result.final,
+        "ms_per_iter": result.ms_per_iter,
+        "collapsed": result.collapsed,
+    }
     model.save(out, meta=meta)
     hist = out.with_suffix(".history.json")
     tmp = hist.with_suffix(".tmp")

@@ -4,9 +4,10 @@ See ``docs/synth_scenes.md`` for conventions (world y up; ``world_from_cam`` pos
 OpenGL camera axes), the scene families, OOD test sets and the on-disk dataset format.
 """
 
-from .gl import RenderingUnavailable  # first: sets PYOPENGL_PLATFORM=egl if unset
 from .config import SceneConfig
+from .dataset import SynthDataset, load_dataset
 from .distance import distance_to_trajectory
+from .generate import GenerateConfig, generate_dataset
 from .geometry import (
     intrinsics_from_fov,
     look_at,
@@ -14,13 +15,12 @@ from .geometry import (
     opengl_from_opencv,
     pose_from_xyz_yaw_pitch,
 )
+from .gl import RenderingUnavailable  # first: sets PYOPENGL_PLATFORM=egl if unset
 from .lighting import LIGHTING_PRESETS
 from .posefile import read_pose_file, write_pose_file
 from .registry import FAMILIES, make_scene
 from .render import Renderer, get_renderer
 from .scene import Scene
-from .dataset import SynthDataset, load_dataset
-from .generate import GenerateConfig, generate_dataset
 
 __all__ = [
     "FAMILIES",

@@ -14,7 +14,8 @@ import argparse
 import json
 import logging
 import sys
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from .generate import SPLITS, GenerateConfig, generate_dataset
 from .gl import RenderingUnavailable
@@ -55,8 +56,14 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--yfov", type=float, default=70.0, help="vertical field of view (degrees)")
     g.add_argument("--seed", type=int, default=0, help="pose sampling seed (and scene seed unless --scene-seed)")
     g.add_argument("--scene-seed", type=int, default=None)
-    g.add_argument("--param", type=parse_param, action="append", default=[], metavar="KEY=VALUE",
-                   help="scene parameter (repeatable; see `synth-scenes list`)")
+    g.add_argument(
+        "--param",
+        type=parse_param,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scene parameter (repeatable; see `synth-scenes list`)",
+    )
     g.add_argument("--landmarks", type=int, default=None, help="number of symmetry-breaking landmarks")
     g.add_argument("--lighting", default="default", choices=sorted(LIGHTING_PRESETS))
     g.add_argument("--depth", action="store_true", help="also write 16-bit depth PNGs (mm)")
@@ -85,11 +92,22 @@ def _generate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.landmarks is not None:
         params["landmarks"] = args.landmarks
     cfg = GenerateConfig(
-        family=args.family, params=params, split=args.split, ood=args.ood,
-        levels=tuple(args.levels) if args.levels else None, frames=args.frames,
-        size=args.size[0] if len(args.size) == 1 else tuple(args.size), yfov=args.yfov, seed=args.seed,
-        scene_seed=args.scene_seed, lighting=args.lighting, depth=args.depth, workers=args.workers,
-        out=args.out, overwrite=args.overwrite, progress=not args.quiet,
+        family=args.family,
+        params=params,
+        split=args.split,
+        ood=args.ood,
+        levels=tuple(args.levels) if args.levels else None,
+        frames=args.frames,
+        size=args.size[0] if len(args.size) == 1 else tuple(args.size),
+        yfov=args.yfov,
+        seed=args.seed,
+        scene_seed=args.scene_seed,
+        lighting=args.lighting,
+        depth=args.depth,
+        workers=args.workers,
+        out=args.out,
+        overwrite=args.overwrite,
+        progress=not args.quiet,
     )
     out = generate_dataset(cfg)
     print(out)

@@ -6,8 +6,9 @@ import hashlib
 import json
 import math
 import operator
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 __all__ = ["SceneConfig", "SCENE_PRESETS", "canonical_json"]
 
@@ -81,7 +82,7 @@ class SceneConfig:
         return {"family": self.family, "params": dict(self.params), "seed": self.seed, "lighting": self.lighting}
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "SceneConfig":
+    def from_dict(cls, data: Mapping[str, Any]) -> SceneConfig:
         """Inverse of :meth:`to_dict`; unknown keys raise ``ValueError``."""
         unknown = set(data) - {"family", "params", "seed", "lighting"}
         if unknown:
@@ -107,7 +108,7 @@ class SceneConfig:
         return hash(self.to_json())
 
     @classmethod
-    def preset(cls, name: str) -> "SceneConfig":
+    def preset(cls, name: str) -> SceneConfig:
         """A named scene from :data:`SCENE_PRESETS`."""
         if name not in SCENE_PRESETS:
             raise ValueError(f"unknown scene preset {name!r}; choose from {sorted(SCENE_PRESETS)}")

@@ -106,8 +106,13 @@ class Corridor(Scene):
         nt = p.tiles_per_period
         tile = P / nt
         # Colour noise for ONE period, reused for every period (strict periodicity).
-        floor_noise = [[M.jitter_color(p.floor_color if (k + j) % 2 == 0 else p.floor_color_b, rng, p.color_noise)
-                        for j in range(3)] for k in range(nt)]
+        floor_noise = [
+            [
+                M.jitter_color(p.floor_color if (k + j) % 2 == 0 else p.floor_color_b, rng, p.color_noise)
+                for j in range(3)
+            ]
+            for k in range(nt)
+        ]
         wall_noise = [[M.jitter_color(p.wall_color, rng, p.color_noise) for _ in range(nt)] for _ in range(2)]
         ceil_noise = [M.jitter_color(p.ceiling_color, rng, p.color_noise * 0.5) for _ in range(nt)]
         column_c = M.jitter_color(p.column_color, rng, p.color_noise)
@@ -128,8 +133,12 @@ class Corridor(Scene):
             for side, xw in ((1.0, x0), (-1.0, x1)):
                 xin = xw + side * p.column_depth
                 # column at the period boundary
-                self._add_part_box((min(xw, xin), 0.0, zs - p.column_width / 2),
-                                   (max(xw, xin), H, zs + p.column_width / 2), column_c, obstacle=True)
+                self._add_part_box(
+                    (min(xw, xin), 0.0, zs - p.column_width / 2),
+                    (max(xw, xin), H, zs + p.column_width / 2),
+                    column_c,
+                    obstacle=True,
+                )
                 # skirting board and dado rail
                 xs = xw + side * 0.03
                 self._add(M.box((min(xw, xs), 0.0, zs), (max(xw, xs), 0.12, zs + P), trim_c))
@@ -137,11 +146,20 @@ class Corridor(Scene):
                 if p.doors:
                     zm = zs + P / 2
                     xd = xw + side * 0.05
-                    self._add_part_box((min(xw, xd), 0.0, zm - p.door_width / 2),
-                                       (max(xw, xd), p.door_height, zm + p.door_width / 2), door_c, obstacle=True)
+                    self._add_part_box(
+                        (min(xw, xd), 0.0, zm - p.door_width / 2),
+                        (max(xw, xd), p.door_height, zm + p.door_width / 2),
+                        door_c,
+                        obstacle=True,
+                    )
                     xh = xd + side * 0.05
-                    self._add(M.box((min(xd, xh), 1.0, zm + p.door_width / 2 - 0.2),
-                                    (max(xd, xh), 1.08, zm + p.door_width / 2 - 0.08), (0.85, 0.8, 0.5)))
+                    self._add(
+                        M.box(
+                            (min(xd, xh), 1.0, zm + p.door_width / 2 - 0.2),
+                            (max(xd, xh), 1.08, zm + p.door_width / 2 - 0.08),
+                            (0.85, 0.8, 0.5),
+                        )
+                    )
             if p.lamps:
                 zm = zs + P / 2
                 self._add(M.box((-0.45, H - 0.06, zm - 0.15), (0.45, H, zm + 0.15), lamp_c), emissive=True)

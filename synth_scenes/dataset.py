@@ -115,13 +115,17 @@ def read_manifest(root: str | os.PathLike) -> dict[str, Any]:
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT_NAME:
         raise ValueError(f"{path}: not a {FORMAT_NAME} manifest (format={manifest.get('format')!r})")
     if manifest.get("version") != FORMAT_VERSION:
-        raise ValueError(f"{path}: unsupported format version {manifest.get('version')!r}; this reader reads {FORMAT_VERSION}")
+        raise ValueError(
+            f"{path}: unsupported format version {manifest.get('version')!r}; this reader reads {FORMAT_VERSION}"
+        )
     if manifest.get("complete") is not True:
         raise ValueError(f"{path}: dataset is incomplete (no completion marker)")
     frames = manifest.get("frames")
     if not isinstance(frames, list) or len(frames) != manifest.get("num_frames"):
-        raise ValueError(f"{path}: incomplete dataset: {manifest.get('num_frames')} frames declared, "
-                         f"{len(frames) if isinstance(frames, list) else 'no'} records")
+        raise ValueError(
+            f"{path}: incomplete dataset: {manifest.get('num_frames')} frames declared, "
+            f"{len(frames) if isinstance(frames, list) else 'no'} records"
+        )
     return manifest
 
 

@@ -20,9 +20,10 @@ import math
 import multiprocessing as mp
 import os
 import shutil
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import cv2
 import numpy as np
@@ -145,7 +146,7 @@ class GenerateConfig:
         return hashlib.sha256(canonical_json(payload).encode()).hexdigest()[:16]
 
     @classmethod
-    def preset(cls, name: str, **overrides: Any) -> "GenerateConfig":
+    def preset(cls, name: str, **overrides: Any) -> GenerateConfig:
         """A named config from :data:`GENERATE_PRESETS` with ``overrides``."""
         if name not in GENERATE_PRESETS:
             raise ValueError(f"unknown generate preset {name!r}; choose from {sorted(GENERATE_PRESETS)}")
@@ -195,7 +196,9 @@ def plan_frames(cfg: GenerateConfig, scene: Scene) -> FramePlan:
         chunks.append(scene.ood_poses(cfg.ood, level, n, rng))
         lv.append(np.full(n, level))
         ls.append(np.full(n, scene.ood_light_scale(cfg.ood, level)))
-    return FramePlan(np.concatenate(chunks), [cfg.ood] * (n * len(levels)), np.concatenate(lv), np.concatenate(ls), "ood")
+    return FramePlan(
+        np.concatenate(chunks), [cfg.ood] * (n * len(levels)), np.concatenate(lv), np.concatenate(ls), "ood"
+    )
 
 
 # ---------------------------------------------------------------------- rendering / writing
@@ -214,8 +217,16 @@ def _write_frame(root: Path, index: int, rgb: np.ndarray, depth: np.ndarray | No
             raise OSError(f"could not write {dpath}")
 
 
-def _render_range(scene: Scene, renderer, root: Path, start: int, poses: np.ndarray, light_scale: np.ndarray,
-                  depth: bool, progress=None) -> None:
+def _render_range(
+    scene: Scene,
+    renderer,
+    root: Path,
+    start: int,
+    poses: np.ndarray,
+    light_scale: np.ndarray,
+    depth: bool,
+    progress=None,
+) -> None:
     for k in range(len(poses)):
         out = renderer.render(scene, poses[k], depth=depth, light_scale=float(light_scale[k]))
         rgb, d = out if depth else (out, None)
@@ -247,8 +258,13 @@ def _worker_chunk(task: tuple[int, np.ndarray, np.ndarray]) -> int:
 
 def _render_all(cfg: GenerateConfig, scene: Scene, plan: FramePlan, root: Path) -> None:
     n = len(plan)
-    bar = tqdm(total=n, desc=f"{cfg.family}/{cfg.split}" + (f"/{cfg.ood}" if cfg.ood else ""),
-               unit="frame", disable=not cfg.progress, leave=False)
+    bar = tqdm(
+        total=n,
+        desc=f"{cfg.family}/{cfg.split}" + (f"/{cfg.ood}" if cfg.ood else ""),
+        unit="frame",
+        disable=not cfg.progress,
+        leave=False,
+    )
     try:
         if cfg.workers == 1 or n <= _CHUNK:
             from .render import get_renderer  # noqa: PLC0415
@@ -256,12 +272,17 @@ def _render_all(cfg: GenerateConfig, scene: Scene, plan: FramePlan, root: Path) 
             renderer = get_renderer(cfg.width, cfg.height, cfg.yfov)
             _render_range(scene, renderer, root, 0, plan.world_from_cam, plan.light_scale, cfg.depth, bar)
             return
-        tasks = [(s, plan.world_from_cam[s : s + _CHUNK], plan.light_scale[s : s + _CHUNK]) for s in range(0, n, _CHUNK)]
+        tasks = [
+            (s, plan.world_from_cam[s : s + _CHUNK], plan.light_scale[s : s + _CHUNK]) for s in range(0, n, _CHUNK)
+        ]
         workers = min(cfg.workers, len(tasks))
         threads = max(1, (os.cpu_count() or 1) // workers)
         ctx = mp.get_context("spawn")
-        pool = ctx.Pool(workers, initializer=_worker_init,
-                        initargs=(scene.config.to_dict(), cfg.width, cfg.height, cfg.yfov, cfg.depth, str(root), threads))
+        pool = ctx.Pool(
+            workers,
+            initializer=_worker_init,
+            initargs=(scene.config.to_dict(), cfg.width, cfg.height, cfg.yfov, cfg.depth, str(root), threads),
+        )
         try:
             for done in pool.imap_unordered(_worker_chunk, tasks):
                 bar.update(done)
@@ -286,17 +307,19 @@ def _manifest(cfg: GenerateConfig, scene: Scene, plan: FramePlan, dist_m, dist_d
             ood_distance = float(dist_deg[i])
         else:
             ood_distance = float(dist_m[i])
-        frames.append({
-            "name": _frame_name(i),
-            "split": plan.split,
-            "ood_family": fam,
-            "level": float(plan.level[i]),
-            "distance_m": float(dist_m[i]),
-            "distance_deg": float(dist_deg[i]),
-            "light_scale": float(plan.light_scale[i]),
-            "ood_distance": ood_distance,
-            "world_from_cam": plan.world_from_cam[i].tolist(),
-        })
+        frames.append(
+            {
+                "name": _frame_name(i),
+                "split": plan.split,
+                "ood_family": fam,
+                "level": float(plan.level[i]),
+                "distance_m": float(dist_m[i]),
+                "distance_deg": float(dist_deg[i]),
+                "light_scale": float(plan.light_scale[i]),
+                "ood_distance": ood_distance,
+                "world_from_cam": plan.world_from_cam[i].tolist(),
+            }
+        )
     levels = sorted(set(plan.level.tolist()), key=list(plan.level).index) if cfg.split == "ood" else []
     return {
         "format": FORMAT_NAME,
@@ -339,15 +362,19 @@ def _check_existing(out: Path, cfg: GenerateConfig) -> bool:
             if out.is_dir() and (out / MANIFEST).is_file() or (out / IMAGES_DIR).is_dir():
                 return False
             raise ValueError(f"refusing to overwrite {out}: it is not a synth_scenes dataset ({exc})") from None
-        raise ValueError(f"{out} exists and is not a complete dataset ({exc}); use overwrite (--overwrite) "
-                         "or another output directory") from None
+        raise ValueError(
+            f"{out} exists and is not a complete dataset ({exc}); use overwrite (--overwrite) "
+            "or another output directory"
+        ) from None
     if manifest.get("config_hash") == cfg.digest() and not cfg.overwrite:
         logger.info("%s already holds this dataset (config hash %s): skipping", out, cfg.digest())
         return True
     if not cfg.overwrite:
-        raise ValueError(f"{out} holds a dataset generated with different arguments (config hash "
-                         f"{manifest.get('config_hash')} != {cfg.digest()}); use overwrite (--overwrite) "
-                         "or another output directory")
+        raise ValueError(
+            f"{out} holds a dataset generated with different arguments (config hash "
+            f"{manifest.get('config_hash')} != {cfg.digest()}); use overwrite (--overwrite) "
+            "or another output directory"
+        )
     return False
 
 
@@ -378,8 +405,12 @@ def generate_dataset(cfg: GenerateConfig) -> Path:
         logger.info("generating %d %s frames of %s into %s", len(plan), cfg.split, cfg.family, out)
         _render_all(cfg, scene, plan, tmp)
         names = [_frame_name(i) for i in range(len(plan))]
-        write_pose_file(tmp / POSES, names, plan.world_from_cam,
-                        header=f"synth_scenes {scene.family} split={cfg.split} config_hash={cfg.digest()}")
+        write_pose_file(
+            tmp / POSES,
+            names,
+            plan.world_from_cam,
+            header=f"synth_scenes {scene.family} split={cfg.split} config_hash={cfg.digest()}",
+        )
         manifest = _manifest(cfg, scene, plan, dist_m, dist_deg)
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1))  # completion marker: written last
         _publish(tmp, out)
@@ -406,4 +437,3 @@ def _publish(tmp: Path, out: Path) -> None:
         os.replace(old, out)
         raise
     shutil.rmtree(old, ignore_errors=True)
-

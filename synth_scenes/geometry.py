@@ -76,9 +76,7 @@ def rot_z(angle: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def pose_from_xyz_yaw_pitch(
-    x: float, y: float, z: float, yaw: float, pitch: float, roll: float = 0.0
-) -> np.ndarray:
+def pose_from_xyz_yaw_pitch(x: float, y: float, z: float, yaw: float, pitch: float, roll: float = 0.0) -> np.ndarray:
     """``world_from_cam`` (4, 4) for a camera at (x, y, z) with ``R = Ry(yaw) Rx(pitch) Rz(roll)``.
 
     yaw = pitch = roll = 0 looks along world −z with the image up along world +y.
@@ -181,9 +179,15 @@ def rotation_from_quat_wxyz(q: np.ndarray) -> np.ndarray:
     w, x, y, z = np.moveaxis(q / n, -1, 0)
     R = np.stack(
         [
-            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - w * z),
+            2 * (x * z + w * y),
+            2 * (x * y + w * z),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - w * x),
+            2 * (x * z - w * y),
+            2 * (y * z + w * x),
+            1 - 2 * (x * x + y * y),
         ],
         axis=-1,
     )

@@ -36,7 +36,9 @@ class HallParams(SceneParams):
     period_z: float = param(1.2, "ceiling grid period along z (m)")
     rows: int = param(3, "passes of the lawn-mower trajectory")
     row_length: float = param(8.4, "length of each pass along x (m)")
-    row_spacing: float = param(2.4, "distance between passes along z (m); a multiple of period_z keeps passes equivalent")
+    row_spacing: float = param(
+        2.4, "distance between passes along z (m); a multiple of period_z keeps passes equivalent"
+    )
     unseen_margin: float = param(4.0, "distance beyond the pass ends kept unseen-but-identical (m)")
     tiles_per_cell: int = param(2, "ceiling/floor tiles per grid cell and axis")
     beam_width: float = param(0.12, "beam width (m)")
@@ -56,8 +58,17 @@ class HallParams(SceneParams):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("width", "length", "height", "period", "period_z", "row_length", "row_spacing",
-                     "beam_width", "beam_depth"):
+        for name in (
+            "width",
+            "length",
+            "height",
+            "period",
+            "period_z",
+            "row_length",
+            "row_spacing",
+            "beam_width",
+            "beam_depth",
+        ):
             if getattr(self, name) <= 0:
                 raise ValueError(f"hall {name} must be > 0, got {getattr(self, name)}")
         if self.rows < 1:
@@ -72,7 +83,9 @@ class HallParams(SceneParams):
             raise ValueError("hall beam_width must be below half the grid period")
         need_x = self.row_length / 2 + self.unseen_margin + self.zfar
         if self.width / 2 < need_x:
-            raise ValueError(f"hall width {self.width} too small: need >= 2*(row_length/2 + unseen_margin + zfar) = {2 * need_x:.1f}")
+            raise ValueError(
+                f"hall width {self.width} too small: need >= 2*(row_length/2 + unseen_margin + zfar) = {2 * need_x:.1f}"
+            )
         need_z = (self.rows - 1) / 2 * self.row_spacing + self.row_spacing / 2 + self.zfar
         if self.length / 2 < need_z:
             raise ValueError(f"hall length {self.length} too small: need >= {2 * need_z:.1f} for these rows and zfar")
@@ -121,8 +134,13 @@ class Hall(Scene):
                             tile_ab.append((a, b))
                 if p.lamps:
                     lx, lz = cx + lamp_off[0], cz + lamp_off[1]
-                    lamp_boxes.append(M.box((lx - lamp_half[0], H - 0.05, lz - lamp_half[1]),
-                                            (lx + lamp_half[0], H, lz + lamp_half[1]), (1.0, 0.96, 0.85)))
+                    lamp_boxes.append(
+                        M.box(
+                            (lx - lamp_half[0], H - 0.05, lz - lamp_half[1]),
+                            (lx + lamp_half[0], H, lz + lamp_half[1]),
+                            (1.0, 0.96, 0.85),
+                        )
+                    )
         tc = np.array(tile_c)
         ceil_cols = np.array([ceil_noise[a][b] for a, b in tile_ab])
         floor_cols = np.array([floor_noise[a][b] for a, b in tile_ab])
@@ -134,14 +152,28 @@ class Hall(Scene):
         z_extent = (iz[0] * pz - pz, iz[-1] * pz + pz)
         for i in ix:
             xb = (i + 0.5) * px
-            self._add(M.box((xb - p.beam_width / 2, H - p.beam_depth, z_extent[0]),
-                            (xb + p.beam_width / 2, H, z_extent[1]), p.beam_color))
+            self._add(
+                M.box(
+                    (xb - p.beam_width / 2, H - p.beam_depth, z_extent[0]),
+                    (xb + p.beam_width / 2, H, z_extent[1]),
+                    p.beam_color,
+                )
+            )
         for j in iz:
             zb = (j + 0.5) * pz
-            self._add(M.box((x_extent[0], H - p.beam_depth * 0.6, zb - p.beam_width / 2),
-                            (x_extent[1], H, zb + p.beam_width / 2), np.array(p.beam_color) * 0.8))
-        for centre, facing, su, sv in (((0.0, H / 2, -D / 2), "+z", W, H), ((0.0, H / 2, D / 2), "-z", W, H),
-                                       ((-W / 2, H / 2, 0.0), "+x", H, D), ((W / 2, H / 2, 0.0), "-x", H, D)):
+            self._add(
+                M.box(
+                    (x_extent[0], H - p.beam_depth * 0.6, zb - p.beam_width / 2),
+                    (x_extent[1], H, zb + p.beam_width / 2),
+                    np.array(p.beam_color) * 0.8,
+                )
+            )
+        for centre, facing, su, sv in (
+            ((0.0, H / 2, -D / 2), "+z", W, H),
+            ((0.0, H / 2, D / 2), "-z", W, H),
+            ((-W / 2, H / 2, 0.0), "+x", H, D),
+            ((W / 2, H / 2, 0.0), "-x", H, D),
+        ):
             self._add(M.quad(centre, facing, su, sv, p.wall_color))
 
     # ------------------------------------------------------------------ trajectory
@@ -155,7 +187,7 @@ class Hall(Scene):
         p = self.params
         n = len(s)
         j, t = self._pass(s)
-        forward = (j % 2 == 0)
+        forward = j % 2 == 0
         x = np.where(forward, -p.row_length / 2 + t * p.row_length, p.row_length / 2 - t * p.row_length)
         pos = np.stack([x, np.full(n, p.camera_height), self._row_z()[j]], axis=1)
         yaw = np.where(forward, -np.pi / 2, np.pi / 2)  # heading +x / -x
@@ -208,8 +240,10 @@ class Hall(Scene):
         p = self.params
         zr = self._row_z()
         eps = 1e-6
-        return (np.abs(positions[:, 0]) <= p.row_length / 2 + eps) & (positions[:, 2] >= zr[0] - eps) & (
-            positions[:, 2] <= zr[-1] + eps
+        return (
+            (np.abs(positions[:, 0]) <= p.row_length / 2 + eps)
+            & (positions[:, 2] >= zr[0] - eps)
+            & (positions[:, 2] <= zr[-1] + eps)
         )
 
     @property
@@ -219,7 +253,7 @@ class Hall(Scene):
         return {
             "kind": "lawnmower",
             "description": f"{p.rows} passes along x of {p.row_length:.2f} m, {p.row_spacing:.2f} m apart, "
-                           f"camera pitched {p.camera_pitch_deg:.0f} deg up",
+            f"camera pitched {p.camera_pitch_deg:.0f} deg up",
             "x": [-p.row_length / 2, p.row_length / 2],
             "z": [float(zr[0]), float(zr[-1])],
             "length_m": p.rows * p.row_length,

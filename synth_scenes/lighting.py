@@ -86,7 +86,7 @@ class LightingPreset:
         if not (math.isfinite(self.emission) and self.emission >= 0.0):
             raise ValueError(f"emission must be finite and >= 0, got {self.emission}")
 
-    def scaled(self, factor: float, name: str | None = None) -> "LightingPreset":
+    def scaled(self, factor: float, name: str | None = None) -> LightingPreset:
         """A copy with every intensity (ambient, lights, emission) multiplied by ``factor``."""
         amb = tuple(min(1.0, c * factor) for c in self.ambient)
         lights = tuple(replace(li, intensity=li.intensity * factor) for li in self.lights)
@@ -110,9 +110,7 @@ LIGHTING_PRESETS: dict[str, LightingPreset] = {
     "warm": LightingPreset(
         "warm", ambient=(0.40, 0.30, 0.20), lights=_ring(1.6, color=(1.0, 0.72, 0.45)), emission=1.0
     ),
-    "cool": LightingPreset(
-        "cool", ambient=(0.22, 0.28, 0.38), lights=_ring(1.6, color=(0.6, 0.78, 1.0)), emission=1.0
-    ),
+    "cool": LightingPreset("cool", ambient=(0.22, 0.28, 0.38), lights=_ring(1.6, color=(0.6, 0.78, 1.0)), emission=1.0),
     "moved": LightingPreset("moved", ambient=_DEFAULT.ambient, lights=tuple(_moved_lights), emission=1.0),
 }
 """Named lighting presets (all symmetric under 90° rotations and translations except ``moved``)."""

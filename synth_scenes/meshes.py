@@ -26,9 +26,12 @@ __all__ = [
 ]
 
 AXIS_NORMALS = {
-    "+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0),
-    "+y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
-    "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0),
+    "+x": (1.0, 0.0, 0.0),
+    "-x": (-1.0, 0.0, 0.0),
+    "+y": (0.0, 1.0, 0.0),
+    "-y": (0.0, -1.0, 0.0),
+    "+z": (0.0, 0.0, 1.0),
+    "-z": (0.0, 0.0, -1.0),
 }
 
 
@@ -121,8 +124,9 @@ def sphere(centre, radius: float, rgb, subdivisions: int = 2) -> trimesh.Trimesh
     return _colour(m, rgb)
 
 
-def poster(centre, normal: str, width: float, height: float, rgb_a, rgb_b, rng: np.random.Generator,
-           thickness: float = 0.02) -> list[trimesh.Trimesh]:
+def poster(
+    centre, normal: str, width: float, height: float, rgb_a, rgb_b, rng: np.random.Generator, thickness: float = 0.02
+) -> list[trimesh.Trimesh]:
     """An asymmetric poster: a panel of colour ``rgb_a`` with an off-centre patch and a stripe of ``rgb_b``.
 
     ``normal`` is the axis the poster faces; the panel's back lies at ``centre``.

@@ -5,8 +5,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import typing
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar
 
 __all__ = ["SceneParams", "param"]
 
@@ -98,7 +99,7 @@ class SceneParams:
         return typing.get_type_hints(cls)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any] | None = None) -> "SceneParams":
+    def from_dict(cls, data: Mapping[str, Any] | None = None) -> SceneParams:
         """Build from a (JSON) mapping; unknown names raise ``ValueError`` listing the valid ones."""
         data = dict(data or {})
         names = {f.name for f in dataclasses.fields(cls)}
@@ -108,7 +109,7 @@ class SceneParams:
         return cls(**data)
 
     @classmethod
-    def preset(cls, name: str) -> "SceneParams":
+    def preset(cls, name: str) -> SceneParams:
         """A named parameter preset of this family."""
         if name not in cls.PRESETS:
             raise ValueError(f"unknown {cls.__name__} preset {name!r}; choose from {sorted(cls.PRESETS)}")

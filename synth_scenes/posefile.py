@@ -9,8 +9,8 @@ up). Lines starting with ``#`` and blank lines are ignored. This is the line for
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -19,8 +19,9 @@ from .geometry import quat_wxyz_from_rotation, rotation_from_quat_wxyz
 __all__ = ["write_pose_file", "read_pose_file"]
 
 
-def write_pose_file(path: str | os.PathLike, names: Sequence[str], world_from_cam: np.ndarray,
-                    header: str | None = None) -> Path:
+def write_pose_file(
+    path: str | os.PathLike, names: Sequence[str], world_from_cam: np.ndarray, header: str | None = None
+) -> Path:
     """Write ``names`` (N,) and poses ``world_from_cam`` (N, 4, 4) to ``path``; returns the path."""
     T = np.asarray(world_from_cam, dtype=float)
     if T.ndim != 3 or T.shape[1:] != (4, 4):

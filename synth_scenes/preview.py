@@ -37,13 +37,22 @@ def contact_sheet(images: np.ndarray, labels: list[str], cols: int | None = None
         r, c = divmod(i, cols)
         y, x = r * (th + _LABEL_H), c * tw
         sheet[y : y + th, x : x + tw] = cv2.resize(img, (tw, th), interpolation=cv2.INTER_NEAREST)
-        cv2.putText(sheet, label[: max(4, tw // 6)], (x + 2, y + th + _LABEL_H - 4), cv2.FONT_HERSHEY_PLAIN,
-                    0.8, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(
+            sheet,
+            label[: max(4, tw // 6)],
+            (x + 2, y + th + _LABEL_H - 4),
+            cv2.FONT_HERSHEY_PLAIN,
+            0.8,
+            (0, 0, 0),
+            1,
+            cv2.LINE_AA,
+        )
     return sheet
 
 
-def write_contact_sheet(dataset_dir: str | os.PathLike, out: str | os.PathLike | None = None, n: int = 16,
-                        cols: int | None = None) -> Path:
+def write_contact_sheet(
+    dataset_dir: str | os.PathLike, out: str | os.PathLike | None = None, n: int = 16, cols: int | None = None
+) -> Path:
     """Write a contact sheet of ``n`` frames (evenly spread) of a dataset; returns the PNG path.
 
     Labels read ``family/split`` for train/test frames and ``family/ood=level`` for OOD ones.

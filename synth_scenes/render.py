@@ -56,7 +56,7 @@ class _GLScene:
         self.light_scale = s
 
 
-_cache: "weakref.WeakKeyDictionary[Scene, _GLScene]" = weakref.WeakKeyDictionary()
+_cache: weakref.WeakKeyDictionary[Scene, _GLScene] = weakref.WeakKeyDictionary()
 
 
 def _light_pose(direction: np.ndarray) -> np.ndarray:

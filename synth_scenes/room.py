@@ -226,10 +226,20 @@ class Room(Scene):
         y = rng.uniform(0.5, 2.2)
         if wall < 2:  # walls at z = ∓D/2
             x = rng.uniform(-W / 2 + 0.6, W / 2 - 0.6)
-            pos, facing, axis, sign = np.array([x, y, -D / 2 if wall == 0 else D / 2]), ("+z", "-z")[wall], 2, (1, -1)[wall]
+            pos, facing, axis, sign = (
+                np.array([x, y, -D / 2 if wall == 0 else D / 2]),
+                ("+z", "-z")[wall],
+                2,
+                (1, -1)[wall],
+            )
         else:
             z = rng.uniform(-D / 2 + 0.6, D / 2 - 0.6)
-            pos, facing, axis, sign = np.array([W / 2 if wall == 2 else -W / 2, y, z]), ("-x", "+x")[wall - 2], 0, (-1, 1)[wall - 2]
+            pos, facing, axis, sign = (
+                np.array([W / 2 if wall == 2 else -W / 2, y, z]),
+                ("-x", "+x")[wall - 2],
+                0,
+                (-1, 1)[wall - 2],
+            )
         # in front of furniture rather than hidden behind it
         for b in self._decor_boxes:
             others = [a for a in range(3) if a != axis]

@@ -62,7 +62,7 @@ class Box:
     def __post_init__(self) -> None:
         lo = tuple(float(v) for v in self.lo)
         hi = tuple(float(v) for v in self.hi)
-        if len(lo) != 3 or len(hi) != 3 or any(h < l for l, h in zip(lo, hi)):
+        if len(lo) != 3 or len(hi) != 3 or any(h < lo_ for lo_, h in zip(lo, hi)):
             raise ValueError(f"Box needs 3-D corners with hi >= lo, got lo={self.lo}, hi={self.hi}")
         object.__setattr__(self, "lo", lo)
         object.__setattr__(self, "hi", hi)
@@ -136,8 +136,13 @@ class Scene:
         self._obs_lo = np.array([b.lo for b in self.obstacles]).reshape(-1, 3)
         self._obs_hi = np.array([b.hi for b in self.obstacles]).reshape(-1, 3)
         self._reference: np.ndarray | None = None
-        logger.debug("built %s scene (seed %d): %d faces, %d obstacles", self.family, config.seed,
-                     sum(len(m.faces) for m in self.meshes.values() if m is not None), len(self.obstacles))
+        logger.debug(
+            "built %s scene (seed %d): %d faces, %d obstacles",
+            self.family,
+            config.seed,
+            sum(len(m.faces) for m in self.meshes.values() if m is not None),
+            len(self.obstacles),
+        )
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.config!r})"
@@ -417,8 +422,11 @@ class Scene:
         (x0, x1), (z0, z1) = self.bounds
         lines = [np.array([[x0, z0], [x1, z0], [x1, z1], [x0, z1], [x0, z0]])]
         for b in self.obstacles:
-            lines.append(np.array([[b.lo[0], b.lo[2]], [b.hi[0], b.lo[2]], [b.hi[0], b.hi[2]],
-                                   [b.lo[0], b.hi[2]], [b.lo[0], b.lo[2]]]))
+            lines.append(
+                np.array(
+                    [[b.lo[0], b.lo[2]], [b.hi[0], b.lo[2]], [b.hi[0], b.hi[2]], [b.lo[0], b.hi[2]], [b.lo[0], b.lo[2]]]
+                )
+            )
         return lines
 
 

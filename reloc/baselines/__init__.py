@@ -21,8 +21,17 @@ from reloc.baselines.rvl import RVLRegressor
 from reloc.baselines.training import train_regressor
 from reloc.checkpoint import register_model_kind
 
-__all__ = ["PoseRegressor", "BayesianPoseNet", "RVLRegressor", "HRAPRRegressor", "train_regressor",
-           "pass_uncertainty", "mean_pose", "tangent_gaussian", "PASS_UNCERTAINTIES"]
+__all__ = [
+    "PoseRegressor",
+    "BayesianPoseNet",
+    "RVLRegressor",
+    "HRAPRRegressor",
+    "train_regressor",
+    "pass_uncertainty",
+    "mean_pose",
+    "tangent_gaussian",
+    "PASS_UNCERTAINTIES",
+]
 
 for _cls in (PoseRegressor, BayesianPoseNet, RVLRegressor, HRAPRRegressor):
     register_model_kind(_cls.kind, _cls)

@@ -31,14 +31,22 @@ class BayesianPoseNet(PoseRegressor):
     def __init__(self, config: ModelConfig | None = None) -> None:
         config = config or ModelConfig(dropout=0.1)
         if config.dropout <= 0:
-            raise ValueError("Bayesian PoseNet needs dropout > 0 (ModelConfig.dropout, e.g. 0.1); "
-                             f"got {config.dropout}")
+            raise ValueError(
+                f"Bayesian PoseNet needs dropout > 0 (ModelConfig.dropout, e.g. 0.1); got {config.dropout}"
+            )
         super().__init__(config)
 
     @torch.no_grad()
-    def predict_with_uncertainty(self, images: Any = None, passes: int = 100, *,
-                                 features: torch.Tensor | None = None, generator: torch.Generator | None = None,
-                                 uncertainty: str = "nll", ridge: float = 1e-6):
+    def predict_with_uncertainty(
+        self,
+        images: Any = None,
+        passes: int = 100,
+        *,
+        features: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+        uncertainty: str = "nll",
+        ridge: float = 1e-6,
+    ):
         """-> (mean pose (B, 4, 4), uncertainty (B,), passes (B, T, 4, 4))."""
         samples = self.sample_passes(images, passes, features=features, generator=generator)
         u, mean = pass_uncertainty(samples, uncertainty, ridge)

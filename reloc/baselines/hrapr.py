@@ -36,8 +36,13 @@ FEATURE_SPACES = ("normalized", "raw")
 class HRAPRRegressor(PoseRegressor):
     kind = "hrapr"
 
-    def __init__(self, config: ModelConfig | None = None, radius: float = 0.2, feature_space: str = "normalized",
-                 bank_size: int = 0) -> None:
+    def __init__(
+        self,
+        config: ModelConfig | None = None,
+        radius: float = 0.2,
+        feature_space: str = "normalized",
+        bank_size: int = 0,
+    ) -> None:
         super().__init__(config)
         if not radius > 0:
             raise ValueError(f"radius must be > 0 metres, got {radius}")
@@ -50,8 +55,11 @@ class HRAPRRegressor(PoseRegressor):
         self._update_init_kwargs()
 
     def _update_init_kwargs(self) -> None:
-        self.init_kwargs = {"radius": self.radius, "feature_space": self.feature_space,
-                            "bank_size": int(self.bank_features.shape[0])}
+        self.init_kwargs = {
+            "radius": self.radius,
+            "feature_space": self.feature_space,
+            "bank_size": int(self.bank_features.shape[0]),
+        }
 
     def set_radius(self, radius: float) -> None:
         if not radius > 0:
@@ -65,8 +73,9 @@ class HRAPRRegressor(PoseRegressor):
         if raw_features.dim() != 2 or raw_features.shape[1] != self.feature_dim:
             raise ValueError(f"raw_features must have shape (N, {self.feature_dim}), got {tuple(raw_features.shape)}")
         if world_from_cam.shape != (raw_features.shape[0], 4, 4):
-            raise ValueError(f"world_from_cam must have shape ({raw_features.shape[0]}, 4, 4), "
-                             f"got {tuple(world_from_cam.shape)}")
+            raise ValueError(
+                f"world_from_cam must have shape ({raw_features.shape[0]}, 4, 4), got {tuple(world_from_cam.shape)}"
+            )
         if not (torch.isfinite(raw_features).all() and torch.isfinite(world_from_cam).all()):
             raise ValueError("the feature bank contains NaN or inf")
         self.bank_features = raw_features.detach().to(self.device, torch.float32).clone()
@@ -78,8 +87,9 @@ class HRAPRRegressor(PoseRegressor):
         return F.normalize(f, dim=-1)
 
     @torch.no_grad()
-    def similarity(self, raw_features: torch.Tensor, predicted_world_from_cam: torch.Tensor,
-                   chunk: int = 4096) -> tuple[torch.Tensor, torch.Tensor]:
+    def similarity(
+        self, raw_features: torch.Tensor, predicted_world_from_cam: torch.Tensor, chunk: int = 4096
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Max cosine similarity to the bank frames within ``radius`` of the predicted camera centre.
 
         raw_features: (B, F) raw backbone features, predicted_world_from_cam: (B, 4, 4)

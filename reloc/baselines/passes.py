@@ -64,8 +64,9 @@ def mean_pose(passes: torch.Tensor, karcher_iters: int = 3) -> torch.Tensor:
     return make_pose(R, passes[..., :3, 3].mean(1))
 
 
-def tangent_gaussian(passes: torch.Tensor, mean: torch.Tensor | None = None,
-                     ridge: float = 1e-6) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def tangent_gaussian(
+    passes: torch.Tensor, mean: torch.Tensor | None = None, ridge: float = 1e-6
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Gaussian fitted to the passes in the tangent space at ``mean`` (default :func:`mean_pose`).
 
     passes: (B, T, 4, 4), T >= 2 -> (mu (B, 6), Sigma (B, 6, 6) incl. ridge, mean (B, 4, 4)), float64.
@@ -83,8 +84,7 @@ def tangent_gaussian(passes: torch.Tensor, mean: torch.Tensor | None = None,
     return mu, cov, mean
 
 
-def pass_uncertainty(passes: torch.Tensor, mode: str = "nll", ridge: float = 1e-6
-                     ) -> tuple[torch.Tensor, torch.Tensor]:
+def pass_uncertainty(passes: torch.Tensor, mode: str = "nll", ridge: float = 1e-6) -> tuple[torch.Tensor, torch.Tensor]:
     """Uncertainty (higher = less certain) and mean pose of T passes per image.
 
     passes: (B, T, 4, 4) -> (uncertainty (B,), mean pose (B, 4, 4)), in the passes' dtype.

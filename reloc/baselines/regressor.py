@@ -48,8 +48,9 @@ class PoseRegressor(nn.Module):
         self.config = config = config or ModelConfig()
         self.init_kwargs: dict[str, Any] = {}
         feat_dim = init_backbone_features(self, config)
-        self.decoder = ResidualMLP(feat_dim, 9, config.hidden_dim, config.num_layers, config.skip_layer,
-                                   config.leaky_slope, config.dropout)
+        self.decoder = ResidualMLP(
+            feat_dim, 9, config.hidden_dim, config.num_layers, config.skip_layer, config.leaky_slope, config.dropout
+        )
         self.noise = CholeskyNoise(6, config.noise_init_sigma)
 
     # the CVAE's data statistics, feature pipeline, pose parametrisation and persistence
@@ -64,7 +65,7 @@ class PoseRegressor(nn.Module):
     output_to_pose = CVAE.output_to_pose
     save = CVAE.save
 
-    def train(self, mode: bool = True) -> "PoseRegressor":
+    def train(self, mode: bool = True) -> PoseRegressor:
         super().train(mode)
         if self.config.freeze_backbone:
             self.backbone.eval()  # a frozen backbone keeps its BatchNorm statistics
@@ -73,15 +74,18 @@ class PoseRegressor(nn.Module):
     # ------------------------------------------------------------------------------------------
     # head
 
-    def dropout_masks(self, shape: tuple[int, ...], *, like: torch.Tensor,
-                      generator: torch.Generator | None) -> list[torch.Tensor] | None:
+    def dropout_masks(
+        self, shape: tuple[int, ...], *, like: torch.Tensor, generator: torch.Generator | None
+    ) -> list[torch.Tensor] | None:
         """Inverted-dropout masks (keep / (1 - p)), one (*shape, hidden) tensor per hidden layer; None if p = 0."""
         p = self.config.dropout
         if p == 0:
             return None
         h = self.config.hidden_dim
-        return [(uniform((*shape, h), like=like, generator=generator) >= p).to(like.dtype) / (1 - p)
-                for _ in range(self.config.num_layers)]
+        return [
+            (uniform((*shape, h), like=like, generator=generator) >= p).to(like.dtype) / (1 - p)
+            for _ in range(self.config.num_layers)
+        ]
 
     def _no_dropout(self) -> list[float]:
         """Unit masks: a deterministic head even in training mode."""
@@ -92,8 +96,9 @@ class PoseRegressor(nn.Module):
         (or ``F.dropout`` in training mode without masks)."""
         return self.output_to_pose(self.decoder(features, dropout_mask))
 
-    def nll(self, features: torch.Tensor, world_from_cam: torch.Tensor,
-            generator: torch.Generator | None = None) -> torch.Tensor:
+    def nll(
+        self, features: torch.Tensor, world_from_cam: torch.Tensor, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
         """Training loss per pair: -log N(log(f(x)^{-1} y)^vee; 0, Sigma), with fresh dropout masks
         (training) when ``config.dropout > 0``. features: (B, F) normalised, world_from_cam: (B, 4, 4) -> (B,)."""
         masks = self.dropout_masks((features.shape[0],), like=features, generator=generator) if self.training else None
@@ -111,8 +116,15 @@ class PoseRegressor(nn.Module):
         return self.head(feats, self._no_dropout())
 
     @torch.no_grad()
-    def sample_passes(self, images: Any = None, passes: int = 100, *, features: torch.Tensor | None = None,
-                      generator: torch.Generator | None = None, max_rows: int = 65536) -> torch.Tensor:
+    def sample_passes(
+        self,
+        images: Any = None,
+        passes: int = 100,
+        *,
+        features: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+        max_rows: int = 65536,
+    ) -> torch.Tensor:
         """T stochastic passes of the MLP with dropout ON (independent masks per pass), the backbone
         feature computed once: -> (B, T, 4, 4). Without dropout (p = 0) all passes are the deterministic
         prediction. Rows are batched as (B * T) and chunked to ``max_rows``."""

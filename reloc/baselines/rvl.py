@@ -46,8 +46,9 @@ class RVLRegressor(PoseRegressor):
         keep = uniform((x.shape[0], 1, *x.shape[-2:]), like=x, generator=generator) >= self.pixel_dropout
         return x * keep.to(x.dtype)
 
-    def dropped_raw_features(self, images: Any, passes: int = 1, *, generator: torch.Generator | None = None,
-                             chunk: int = 256) -> torch.Tensor:
+    def dropped_raw_features(
+        self, images: Any, passes: int = 1, *, generator: torch.Generator | None = None, chunk: int = 256
+    ) -> torch.Tensor:
         """Backbone features of ``passes`` independently pixel-dropped copies of each image: -> (B, T, F).
 
         Rows are ordered image-major and pushed through the backbone ``chunk`` at a time.
@@ -65,8 +66,16 @@ class RVLRegressor(PoseRegressor):
         return torch.cat(out).reshape(B, passes, -1)
 
     @torch.no_grad()
-    def sample_passes(self, images: Any = None, passes: int = 100, *, features: torch.Tensor | None = None,
-                      generator: torch.Generator | None = None, chunk: int = 256, **_: Any) -> torch.Tensor:
+    def sample_passes(
+        self,
+        images: Any = None,
+        passes: int = 100,
+        *,
+        features: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+        chunk: int = 256,
+        **_: Any,
+    ) -> torch.Tensor:
         """T passes, each with its own pixel mask through the backbone and the MLP: -> (B, T, 4, 4)."""
         if features is not None or images is None:
             raise ValueError("RVL drops input pixels: it needs images, not precomputed features")
@@ -74,8 +83,16 @@ class RVLRegressor(PoseRegressor):
         return self.head(self.normalize_features(raw), self._no_dropout())
 
     @torch.no_grad()
-    def predict_with_uncertainty(self, images: Any, passes: int = 100, *, generator: torch.Generator | None = None,
-                                 uncertainty: str = "nll", ridge: float = 1e-6, chunk: int = 256):
+    def predict_with_uncertainty(
+        self,
+        images: Any,
+        passes: int = 100,
+        *,
+        generator: torch.Generator | None = None,
+        uncertainty: str = "nll",
+        ridge: float = 1e-6,
+        chunk: int = 256,
+    ):
         """-> (mean pose (B, 4, 4), uncertainty (B,), passes (B, T, 4, 4))."""
         samples = self.sample_passes(images, passes, generator=generator, chunk=chunk)
         u, mean = pass_uncertainty(samples, uncertainty, ridge)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import logging
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -22,8 +22,7 @@ from tqdm.auto import tqdm
 from reloc.config import TrainConfig
 from reloc.geometry import rotation_error_deg, translation_error
 from reloc.noise import DOF_NAMES
-from reloc.train import (TrainResult, extract_features, finish_training, make_optimizer, optimizer_step,
-                         training_poses)
+from reloc.train import TrainResult, extract_features, finish_training, make_optimizer, optimizer_step, training_poses
 
 logger = logging.getLogger(__name__)
 
@@ -35,8 +34,9 @@ def _take(images, idx: torch.Tensor):
 
 
 @torch.no_grad()
-def _dropped_feature_bank(model, images, generator: torch.Generator, batch_size: int = 64,
-                          progress: bool = False) -> torch.Tensor:
+def _dropped_feature_bank(
+    model, images, generator: torch.Generator, batch_size: int = 64, progress: bool = False
+) -> torch.Tensor:
     """RVL with a frozen backbone: raw features of ``model.train_masks`` pixel-dropped copies. -> (K, N, F)."""
     out = []
     for i in tqdm(range(0, len(images), batch_size), desc="masked features", disable=not progress, leave=False):
@@ -44,9 +44,16 @@ def _dropped_feature_bank(model, images, generator: torch.Generator, batch_size:
     return torch.cat(out).transpose(0, 1).contiguous()
 
 
-def train_regressor(model, world_from_cam, *, images=None, raw_features: torch.Tensor | None = None,
-                    cfg: TrainConfig | None = None, progress: bool = True,
-                    callback: Callable[[int, dict], None] | None = None) -> TrainResult:
+def train_regressor(
+    model,
+    world_from_cam,
+    *,
+    images=None,
+    raw_features: torch.Tensor | None = None,
+    cfg: TrainConfig | None = None,
+    progress: bool = True,
+    callback: Callable[[int, dict], None] | None = None,
+) -> TrainResult:
     """Minimise the Lie-algebra Gaussian NLL of a :class:`~reloc.baselines.regressor.PoseRegressor`.
 
     world_from_cam: (N, 4, 4) training poses. images: uint8 (N, H, W, 3) (or float (N, 3, H, W));
@@ -80,14 +87,21 @@ def train_regressor(model, world_from_cam, *, images=None, raw_features: torch.T
             raw = _dropped_feature_bank(model, images, gen_dev, progress=progress)
             stats_raw = raw.reshape(-1, raw.shape[-1])
         else:
-            raw = raw_features.to(device) if raw_features is not None else extract_features(model, images, progress=progress)
+            raw = (
+                raw_features.to(device)
+                if raw_features is not None
+                else extract_features(model, images, progress=progress)
+            )
             if raw.shape[0] != N:
                 raise ValueError(f"got {raw.shape[0]} feature rows for {N} poses")
             stats_raw = raw
     else:
         sub = images[: min(N, 512)]
-        stats_raw = (model.dropped_raw_features(sub, 1, generator=gen_dev)[:, 0] if pixel_dropout
-                     else extract_features(model, sub, progress=False))
+        stats_raw = (
+            model.dropped_raw_features(sub, 1, generator=gen_dev)[:, 0]
+            if pixel_dropout
+            else extract_features(model, sub, progress=False)
+        )
     feature_seconds = time.perf_counter() - t0
     model.fit_data_stats(poses, stats_raw.detach())
     feats_all = model.normalize_features(raw) if raw is not None else None
@@ -118,8 +132,11 @@ def train_regressor(model, world_from_cam, *, images=None, raw_features: torch.T
             feats = feats_all[idx.to(device)]
         else:
             batch = _take(images, idx)
-            x = augment_batch(batch, model.config.image_size, model.config.resize_shorter, device, gen_cpu) \
-                if cfg.augment else model.preprocess(batch)
+            x = (
+                augment_batch(batch, model.config.image_size, model.config.resize_shorter, device, gen_cpu)
+                if cfg.augment
+                else model.preprocess(batch)
+            )
             if pixel_dropout:
                 x = model.drop_pixels(x, gen_dev)
             feats = model.normalize_features(model.backbone(x))
@@ -133,12 +150,20 @@ def train_regressor(model, world_from_cam, *, images=None, raw_features: torch.T
                 r_med = float(rotation_error_deg(y_hat, poses[diag_idx]).median())
                 sigma = model.noise.sigma_per_dof()
             model.train()
-            rec = {"iteration": it + 1, "loss": float(nll.detach()), "nll": float(nll.detach()),
-                   "lr": sched.get_last_lr()[0], "train_median_translation_m": t_med,
-                   "train_median_rotation_deg": r_med, "sigma": {n: float(s) for n, s in zip(DOF_NAMES, sigma)}}
+            rec = {
+                "iteration": it + 1,
+                "loss": float(nll.detach()),
+                "nll": float(nll.detach()),
+                "lr": sched.get_last_lr()[0],
+                "train_median_translation_m": t_med,
+                "train_median_rotation_deg": r_med,
+                "sigma": {n: float(s) for n, s in zip(DOF_NAMES, sigma)},
+            }
             result.history.append(rec)
             bar.set_postfix(nll=f"{rec['nll']:.2f}", t=f"{t_med:.3f}m")
-            logger.info("%s it %d nll %.3f train median %.3f m / %.2f deg", model.kind, it + 1, rec["nll"], t_med, r_med)
+            logger.info(
+                "%s it %d nll %.3f train median %.3f m / %.2f deg", model.kind, it + 1, rec["nll"], t_med, r_med
+            )
             if callback is not None:
                 callback(it + 1, rec)
     finish_training(model, result, t_train, cfg)

@@ -183,11 +183,26 @@ def _obtain_methods(cfg: EvaluateConfig, device) -> tuple[dict, dict]:
             raw = train_raw
         logger.info("training %s on %s (%d frames, preset %s)", name, cfg.train, len(train_ds.images), cfg.preset)
         t0 = time.perf_counter()
-        result = method.fit(train_ds.images, torch.as_tensor(train_ds.world_from_cam), raw_features=raw,
-                            train_cfg=tcfg, model_cfg=mcfg, progress=cfg.progress, device=device)
+        result = method.fit(
+            train_ds.images,
+            torch.as_tensor(train_ds.world_from_cam),
+            raw_features=raw,
+            train_cfg=tcfg,
+            model_cfg=mcfg,
+            progress=cfg.progress,
+            device=device,
+        )
         train_seconds[name] = time.perf_counter() - t0
-        method.save(path, meta={"preset": cfg.preset, "train_config": tcfg.to_dict(), "data": str(cfg.train),
-                                "final_diagnostics": result.final, "ms_per_iter": result.ms_per_iter})
+        method.save(
+            path,
+            meta={
+                "preset": cfg.preset,
+                "train_config": tcfg.to_dict(),
+                "data": str(cfg.train),
+                "final_diagnostics": result.final,
+                "ms_per_iter": result.ms_per_iter,
+            },
+        )
         methods[name] = method
     return methods, train_seconds
 
@@ -216,8 +231,9 @@ def main(cfg: EvaluateConfig) -> Path:
         datasets["pooled"] = None  # filled from the per-scene predictions below
 
     results: dict[str, dict[str, dict]] = {name: {} for name in methods}
-    timings: dict[str, dict] = {name: {"train_seconds": train_seconds[name], "predict_ms_per_image": {}}
-                                for name in methods}
+    timings: dict[str, dict] = {
+        name: {"train_seconds": train_seconds[name], "predict_ms_per_image": {}} for name in methods
+    }
     for scene, ds in datasets.items():
         if ds is None:
             continue
@@ -233,23 +249,36 @@ def main(cfg: EvaluateConfig) -> Path:
                 if key not in shared:
                     t0 = time.perf_counter()
                     shared[key] = method.raw_features(ds.images, progress=cfg.progress)
-                    timings[name].setdefault("feature_ms_per_image", {})[scene] = \
+                    timings[name].setdefault("feature_ms_per_image", {})[scene] = (
                         1000 * (time.perf_counter() - t0) / n_frames
+                    )
                 raw = shared[key]
             generator = torch.Generator(device=device).manual_seed(cfg.seed)
             t0 = time.perf_counter()
-            pred = method.predict(None if raw is not None else ds.images, raw_features=raw, n_samples=cfg.samples,
-                                  generator=generator, progress=cfg.progress)
+            pred = method.predict(
+                None if raw is not None else ds.images,
+                raw_features=raw,
+                n_samples=cfg.samples,
+                generator=generator,
+                progress=cfg.progress,
+            )
             timings[name]["predict_ms_per_image"][scene] = 1000 * (time.perf_counter() - t0) / n_frames
             _save_prediction(out / "predictions" / slug(name) / f"{slug(scene)}.npz", pred, names, gt, is_ood)
             results[name][scene] = _evaluate(evaluate_predictions, pred, gt, is_ood, names, scene, cfg)
-            logger.info("%s on %s: median %.3f m / %.2f deg, Spearman %.2f / %.2f", name, scene,
-                        results[name][scene]["median_translation_m"], results[name][scene]["median_rotation_deg"],
-                        results[name][scene]["spearman_translation"], results[name][scene]["spearman_rotation"])
+            logger.info(
+                "%s on %s: median %.3f m / %.2f deg, Spearman %.2f / %.2f",
+                name,
+                scene,
+                results[name][scene]["median_translation_m"],
+                results[name][scene]["median_rotation_deg"],
+                results[name][scene]["spearman_translation"],
+                results[name][scene]["spearman_rotation"],
+            )
     if "pooled" in datasets:
         for name in methods:
-            parts = [np.load(out / "predictions" / slug(name) / f"{slug(s)}.npz", allow_pickle=False)
-                     for s in scene_names]
+            parts = [
+                np.load(out / "predictions" / slug(name) / f"{slug(s)}.npz", allow_pickle=False) for s in scene_names
+            ]
             pred = _PooledPrediction(parts)
             names = [f"{s}/{x}" for s, p in zip(scene_names, parts) for x in p["names"]]
             results[name]["pooled"] = _evaluate(evaluate_predictions, pred, pred.gt, pred.is_ood, names, "pooled", cfg)
@@ -264,9 +293,16 @@ def _evaluate(evaluate_predictions, pred, gt, is_ood, names, scene, cfg: Evaluat
 
     est = pred.samples if pred.samples is not None else pred.point
     labels = is_ood if (is_ood.any() and not is_ood.all()) else None  # AUROC needs both kinds
-    return evaluate_predictions(np.asarray(est, dtype=np.float64), gt, np.asarray(pred.uncertainty, dtype=np.float64),
-                                is_ood=labels, numbing_threshold_m=cfg.numbing_threshold_m, scene_name=scene,
-                                names=names, closest_fraction=cfg.closest_fraction)
+    return evaluate_predictions(
+        np.asarray(est, dtype=np.float64),
+        gt,
+        np.asarray(pred.uncertainty, dtype=np.float64),
+        is_ood=labels,
+        numbing_threshold_m=cfg.numbing_threshold_m,
+        scene_name=scene,
+        names=names,
+        closest_fraction=cfg.closest_fraction,
+    )
 
 
 class _PooledPrediction:
@@ -287,8 +323,13 @@ def _save_prediction(path: Path, pred, names, gt, is_ood) -> None:
     import numpy as np
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {"names": np.asarray(names), "point": pred.point.numpy(), "uncertainty": pred.uncertainty.numpy(),
-              "gt_world_from_cam": gt, "is_ood": is_ood}
+    arrays = {
+        "names": np.asarray(names),
+        "point": pred.point.numpy(),
+        "uncertainty": pred.uncertainty.numpy(),
+        "gt_world_from_cam": gt,
+        "is_ood": is_ood,
+    }
     if pred.samples is not None:
         arrays["samples"] = pred.samples.numpy()
     tmp = path.with_name(path.stem + ".tmp.npz")
@@ -310,29 +351,50 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     from reloc.methods import UNCERTAINTY_METHODS
 
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
-    parser.epilog = ("Each --data directory is one scene; frames with split 'ood' and level > 0 count as OOD.\n"
-                     "Checkpoints are DIR/<method>.pt; with --train, missing ones are trained and written there\n"
-                     "(default DIR: OUT/checkpoints).")
-    parser.add_argument("--data", action="append", required=True, metavar="TEST_DIR",
-                        help="synth_scenes test/OOD dataset (repeat for several scenes)")
-    parser.add_argument("--methods", nargs="+", default=list(UNCERTAINTY_METHODS), metavar="NAME",
-                        help=f"methods to evaluate (default: all of {', '.join(UNCERTAINTY_METHODS)})")
+    parser.epilog = (
+        "Each --data directory is one scene; frames with split 'ood' and level > 0 count as OOD.\n"
+        "Checkpoints are DIR/<method>.pt; with --train, missing ones are trained and written there\n"
+        "(default DIR: OUT/checkpoints)."
+    )
+    parser.add_argument(
+        "--data",
+        action="append",
+        required=True,
+        metavar="TEST_DIR",
+        help="synth_scenes test/OOD dataset (repeat for several scenes)",
+    )
+    parser.add_argument(
+        "--methods",
+        nargs="+",
+        default=list(UNCERTAINTY_METHODS),
+        metavar="NAME",
+        help=f"methods to evaluate (default: all of {', '.join(UNCERTAINTY_METHODS)})",
+    )
     parser.add_argument("--checkpoints", metavar="DIR", help="folder of <method>.pt checkpoints")
     parser.add_argument("--train", metavar="TRAIN_DIR", help="training dataset for methods without a checkpoint")
     parser.add_argument("--preset", default="cpu", help="model/training preset: paper, cpu, tiny (default cpu)")
     parser.add_argument("--iterations", type=int, help="override the preset's training iterations")
     parser.add_argument("--retrain", action="store_true", help="train even where a checkpoint exists")
     parser.add_argument("--out", "-o", required=True, metavar="DIR", help="output folder")
-    parser.add_argument("--samples", type=int, default=100,
-                        help="pose samples per image: CVAE samples, BPN/RVL passes (default 100)")
+    parser.add_argument(
+        "--samples", type=int, default=100, help="pose samples per image: CVAE samples, BPN/RVL passes (default 100)"
+    )
     parser.add_argument("--n", type=int, default=100, help="CVAE score: generated poses N (default 100)")
     parser.add_argument("--m", type=int, default=100, help="CVAE score: importance samples M (default 100)")
     parser.add_argument("--rvl-passes", type=int, help="RVL passes (default: --samples); each is a backbone pass")
-    parser.add_argument("--pass-uncertainty", choices=("nll", "variance", "rotation_variance"),
-                        help="BPN/RVL uncertainty (default nll: NLL of the mean under the passes)")
+    parser.add_argument(
+        "--pass-uncertainty",
+        choices=("nll", "variance", "rotation_variance"),
+        help="BPN/RVL uncertainty (default nll: NLL of the mean under the passes)",
+    )
     parser.add_argument("--radius", type=float, help="HR-APR neighbour radius in metres (default 0.2)")
-    parser.add_argument("--numbing-threshold", type=float, metavar="M", dest="numbing_threshold_m",
-                        help="also report correlations on images with translation error < M metres")
+    parser.add_argument(
+        "--numbing-threshold",
+        type=float,
+        metavar="M",
+        dest="numbing_threshold_m",
+        help="also report correlations on images with translation error < M metres",
+    )
     parser.add_argument("--pooled", action="store_true", help="also evaluate all --data together (scene 'pooled')")
     parser.add_argument("--seed", type=int, default=0, help="seed of the prediction generators")
     parser.add_argument("--device", default="auto", help="auto (cuda if available), cpu, cuda:0, ...")
@@ -356,10 +418,23 @@ def _method_options(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
 
 def run(args: argparse.Namespace) -> int:
     cfg = EvaluateConfig(
-        data=tuple(args.data), out=args.out, methods=tuple(args.methods), checkpoints=args.checkpoints,
-        train=args.train, preset=args.preset, iterations=args.iterations, samples=args.samples, n=args.n, m=args.m,
-        seed=args.seed, method_options=_method_options(args), numbing_threshold_m=args.numbing_threshold_m,
-        pooled=args.pooled, retrain=args.retrain, device=args.device, figures=not args.no_figures,
+        data=tuple(args.data),
+        out=args.out,
+        methods=tuple(args.methods),
+        checkpoints=args.checkpoints,
+        train=args.train,
+        preset=args.preset,
+        iterations=args.iterations,
+        samples=args.samples,
+        n=args.n,
+        m=args.m,
+        seed=args.seed,
+        method_options=_method_options(args),
+        numbing_threshold_m=args.numbing_threshold_m,
+        pooled=args.pooled,
+        retrain=args.retrain,
+        device=args.device,
+        figures=not args.no_figures,
         progress=not args.no_progress,
     )
     out = main(cfg)

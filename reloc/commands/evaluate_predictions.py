@@ -27,7 +27,6 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-
 __all__ = ["HELP", "EvaluatePredictionsConfig", "main", "configure_parser", "run"]
 
 HELP = "evaluate any method's saved poses + uncertainties"
@@ -109,11 +108,20 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ood", metavar="L", help="optional OOD labels 'image 0|1' (1 = OOD): adds AUROC")
     parser.add_argument("--method", help="method name in the table (default: 'method', or HR-APR's name)")
     parser.add_argument("--scene", help="scene name for single files, or the one scene to evaluate")
-    parser.add_argument("--numbing-threshold", type=float, metavar="M", dest="numbing_threshold_m",
-                        help="also report correlations on images with translation error < M metres "
-                             "(HR-APR release default: 0.5 for 7-Scenes, 5 for Cambridge)")
-    parser.add_argument("--closest-fraction", type=float, default=0.1,
-                        help="sampling methods: error of the closest fraction of samples (default 0.1)")
+    parser.add_argument(
+        "--numbing-threshold",
+        type=float,
+        metavar="M",
+        dest="numbing_threshold_m",
+        help="also report correlations on images with translation error < M metres "
+        "(HR-APR release default: 0.5 for 7-Scenes, 5 for Cambridge)",
+    )
+    parser.add_argument(
+        "--closest-fraction",
+        type=float,
+        default=0.1,
+        help="sampling methods: error of the closest fraction of samples (default 0.1)",
+    )
     parser.add_argument("--hrapr-release", type=Path, metavar="DIR", help="evaluate the HR-APR PoseNet release folder")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--out", "-o", type=Path, required=True, metavar="DIR", help="output folder")

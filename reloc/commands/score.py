@@ -30,8 +30,16 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="auto")
 
 
-def main(checkpoint: str, data: str, out: str, n: int = 100, m: int = 100, seed: int = 0, batch_size: int = 16,
-         device: str = "auto") -> Path:
+def main(
+    checkpoint: str,
+    data: str,
+    out: str,
+    n: int = 100,
+    m: int = 100,
+    seed: int = 0,
+    batch_size: int = 16,
+    device: str = "auto",
+) -> Path:
     import numpy as np
     import torch
     from tqdm.auto import tqdm

@@ -45,7 +45,16 @@ def run(args: argparse.Namespace) -> int:
     for key, val in (("iterations", args.iterations), ("seed", args.seed), ("free_bits", args.free_bits)):
         if val is not None:
             train_over[key] = val
-    path = main(TrainRunConfig(data=args.data, out=args.out, preset=args.preset, model_overrides=model_over,
-                               train_overrides=train_over, device=args.device, progress=not args.no_progress))
+    path = main(
+        TrainRunConfig(
+            data=args.data,
+            out=args.out,
+            preset=args.preset,
+            model_overrides=model_over,
+            train_overrides=train_over,
+            device=args.device,
+            progress=not args.no_progress,
+        )
+    )
     print(path)
     return 0

@@ -40,15 +40,22 @@ LAYOUT = "seq_id, frame_id, qw, qx, qy, qz, tx, ty, tz"
 def read_sequence_poses(path: str | os.PathLike) -> tuple[list[int], np.ndarray]:
     """One ``poses_seqNN.txt`` -> (frame ids, world_from_cam (N, 4, 4) float64)."""
     # t = camera centre (tx, ty, tz), q = camera->world rotation (qw, qx, qy, qz)
-    return read_frame_poses(path, layout=LAYOUT, centre=slice(6, 9), quaternion=slice(2, 6),
-                            quaternion_frame=QUATERNION_FRAME, commas=True)
+    return read_frame_poses(
+        path, layout=LAYOUT, centre=slice(6, 9), quaternion=slice(2, 6), quaternion_frame=QUATERNION_FRAME, commas=True
+    )
 
 
 def load_ambiguous_reloc(root: str | os.PathLike, scene: str, split: str = "test") -> PoseDataset:
     """Load one split (``train``/``test``) of one ambiguous-relocalization scene. -> :class:`PoseDataset`."""
     return load_sequence_split(
-        root, scene, split, label="ambiguous relocalization", kind="ambiguous",
-        is_sequence=lambda p: p.is_dir() and p.name.startswith("seq"), no_sequences="no seqNN folders in {split_dir}",
-        pose_file="poses_{seq}.txt", image_name="{seq}/rgb_matched/frame-color-{frame:04d}.png",
+        root,
+        scene,
+        split,
+        label="ambiguous relocalization",
+        kind="ambiguous",
+        is_sequence=lambda p: p.is_dir() and p.name.startswith("seq"),
+        no_sequences="no seqNN folders in {split_dir}",
+        pose_file="poses_{seq}.txt",
+        image_name="{seq}/rgb_matched/frame-color-{frame:04d}.png",
         read_poses=read_sequence_poses,
     )

@@ -117,7 +117,5 @@ def _import_cv2():
     try:
         import cv2
     except ImportError as e:  # pragma: no cover - depends on the environment
-        raise ImportError(
-            "reading dataset images needs OpenCV: pip install opencv-python-headless"
-        ) from e
+        raise ImportError("reading dataset images needs OpenCV: pip install opencv-python-headless") from e
     return cv2

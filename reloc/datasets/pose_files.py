@@ -76,7 +76,9 @@ def iter_records(
             fields = [p for p in (_COMMA_OR_SPACE.split(stripped) if commas else stripped.split()) if p]
             if len(fields) != n_fields:
                 expect = f" '{layout}'" if layout else ""
-                raise ValueError(f"{path}:{lineno}: expected {n_fields} fields{expect}, got {len(fields)}: {stripped!r}")
+                raise ValueError(
+                    f"{path}:{lineno}: expected {n_fields} fields{expect}, got {len(fields)}: {stripped!r}"
+                )
             yield lineno, fields
 
 

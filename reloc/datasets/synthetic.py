@@ -61,7 +61,9 @@ def load_synthetic(
     intrinsics = getattr(data, "intrinsics", None)
     if intrinsics is not None:
         K = np.asarray(intrinsics, dtype=np.float64)
-        meta.setdefault("intrinsics", K if (K.ndim == 3 and K.shape[0] == n) else np.broadcast_to(K, (n, *K.shape[-2:])))
+        meta.setdefault(
+            "intrinsics", K if (K.ndim == 3 and K.shape[0] == n) else np.broadcast_to(K, (n, *K.shape[-2:]))
+        )
     names = [str(x) for x in meta["name"]] if "name" in meta else [f"{i:06d}" for i in range(n)]
     images = getattr(data, "images", None)
     paths = list(getattr(data, "image_paths", None) or []) or None

@@ -40,15 +40,22 @@ LAYOUT = "seq_id frame_id tx ty tz qw qx qy qz"
 def read_rig_poses(path: str | os.PathLike) -> tuple[list[int], np.ndarray]:
     """One ``poses.txt`` -> (frame ids, world_from_cam (N, 4, 4) float64)."""
     # t = camera centre (tx, ty, tz), q = camera->world rotation (qw, qx, qy, qz)
-    return read_frame_poses(path, layout=LAYOUT, centre=slice(2, 5), quaternion=slice(5, 9),
-                            quaternion_frame=QUATERNION_FRAME)
+    return read_frame_poses(
+        path, layout=LAYOUT, centre=slice(2, 5), quaternion=slice(5, 9), quaternion_frame=QUATERNION_FRAME
+    )
 
 
 def load_vapor_ceiling(root: str | os.PathLike, scene: str, split: str = "test") -> PoseDataset:
     """Load one split (``train``/``test``) of one ceiling/rig scene. -> :class:`PoseDataset`."""
     return load_sequence_split(
-        root, scene, split, label="ceiling (VaPoR rig)", kind="ceiling",
-        is_sequence=lambda p: (p / "poses.txt").is_file(), no_sequences="no <seq>/poses.txt under {split_dir}",
-        pose_file="poses.txt", image_name="{seq}/images/{frame:06d}.jpg",
+        root,
+        scene,
+        split,
+        label="ceiling (VaPoR rig)",
+        kind="ceiling",
+        is_sequence=lambda p: (p / "poses.txt").is_file(),
+        no_sequences="no <seq>/poses.txt under {split_dir}",
+        pose_file="poses.txt",
+        image_name="{seq}/images/{frame:06d}.jpg",
         read_poses=read_rig_poses,
     )

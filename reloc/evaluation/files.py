@@ -143,7 +143,10 @@ def pair_scene_files(
         scenes = [scene]
     return [
         SceneFiles(
-            s, resolved["predictions"][s], resolved["ground truth"][s], resolved["uncertainty"][s],
+            s,
+            resolved["predictions"][s],
+            resolved["ground truth"][s],
+            resolved["uncertainty"][s],
             resolved["OOD labels"][s] if "OOD labels" in resolved else None,
         )
         for s in scenes
@@ -170,20 +173,41 @@ def evaluate_prediction_files(
     if len(set(keys)) != len(keys):
         pred_names, pred = group_samples(pred_names, pred)  # (N, S, 4, 4)
         logger.info("%s: %d images x %d samples", files.scene, pred.shape[0], pred.shape[1])
-    pred = align_by_name(gt_names, pred_names, pred, what=f"predictions {files.predictions.name}",
-                         reference_what=f"ground truth {files.ground_truth.name}")
+    pred = align_by_name(
+        gt_names,
+        pred_names,
+        pred,
+        what=f"predictions {files.predictions.name}",
+        reference_what=f"ground truth {files.ground_truth.name}",
+    )
     unc_names, values = read_uncertainty_file(files.uncertainty)
-    values = align_by_name(gt_names, unc_names, values, what=f"uncertainty {files.uncertainty.name}",
-                           reference_what=f"ground truth {files.ground_truth.name}")
+    values = align_by_name(
+        gt_names,
+        unc_names,
+        values,
+        what=f"uncertainty {files.uncertainty.name}",
+        reference_what=f"ground truth {files.ground_truth.name}",
+    )
     uncertainty = -values if higher_is_certain else values
     is_ood = None
     if files.ood is not None:
         ood_names, labels = read_uncertainty_file(files.ood)
         if not np.isin(labels, (0.0, 1.0)).all():
             raise ValueError(f"OOD labels must be 0 or 1: {files.ood}")
-        is_ood = align_by_name(gt_names, ood_names, labels, what=f"OOD labels {files.ood.name}",
-                               reference_what=f"ground truth {files.ground_truth.name}").astype(bool)
+        is_ood = align_by_name(
+            gt_names,
+            ood_names,
+            labels,
+            what=f"OOD labels {files.ood.name}",
+            reference_what=f"ground truth {files.ground_truth.name}",
+        ).astype(bool)
     return evaluate_predictions(
-        pred, gt, uncertainty, is_ood=is_ood, numbing_threshold_m=numbing_threshold_m,
-        scene_name=files.scene, names=list(gt_names), closest_fraction=closest_fraction,
+        pred,
+        gt,
+        uncertainty,
+        is_ood=is_ood,
+        numbing_threshold_m=numbing_threshold_m,
+        scene_name=files.scene,
+        names=list(gt_names),
+        closest_fraction=closest_fraction,
     )

@@ -63,7 +63,9 @@ def align_by_name(
     if missing or extra:
         parts = []
         if missing:
-            parts.append(f"{len(missing)} image(s) of the {reference_what} missing from the {what} (e.g. {missing[:3]})")
+            parts.append(
+                f"{len(missing)} image(s) of the {reference_what} missing from the {what} (e.g. {missing[:3]})"
+            )
         if extra:
             parts.append(f"{len(extra)} image(s) in the {what} not in the {reference_what} (e.g. {extra[:3]})")
         raise ValueError("; ".join(parts))

@@ -143,7 +143,10 @@ def evaluate_errors(
     if ties["n_tied"]:
         logger.info(
             "%s: %d of %d uncertainties are tied (largest group %d); ranks are averaged",
-            scene_name, ties["n_tied"], n, ties["largest_tie_group"],
+            scene_name,
+            ties["n_tied"],
+            n,
+            ties["largest_tie_group"],
         )
     out["per_image"] = {"t_err_m": t, "r_err_deg": r, "uncertainty": u}
     if ood is not None:
@@ -192,8 +195,14 @@ def evaluate_predictions(
     else:
         raise ValueError(f"est_world_from_cam must have shape (N, 4, 4) or (N, S, 4, 4), got {est.shape}")
     out = evaluate_errors(
-        t, r, uncertainty, is_ood=is_ood, numbing_threshold_m=numbing_threshold_m,
-        scene_name=scene_name, error_rule=rule, n_bins=n_bins,
+        t,
+        r,
+        uncertainty,
+        is_ood=is_ood,
+        numbing_threshold_m=numbing_threshold_m,
+        scene_name=scene_name,
+        error_rule=rule,
+        n_bins=n_bins,
     )
     out["per_image"].update(gt_centre_world=gt[:, :3, 3].copy(), est_centre_world=np.asarray(est_centre))
     if names is not None:

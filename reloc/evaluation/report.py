@@ -69,9 +69,9 @@ def metrics_json(results: Results, scenes: Sequence[str] | None = None) -> dict[
         cols = {s: per_scene[s] for s in scenes if s in per_scene}
         blocks[method] = {"scenes": cols, "average": average_over_scenes(cols)} if cols else {"scenes": {}}
     if len(results) == 1:
-        (method, block), = blocks.items()
+        ((method, block),) = blocks.items()
         if len(block["scenes"]) == 1:
-            (scene, m), = block["scenes"].items()
+            ((scene, m),) = block["scenes"].items()
             return _jsonable({"method": method, **m, "scene": scene})
         return _jsonable({"method": method, **block})
     return _jsonable({"methods": blocks})
@@ -115,7 +115,9 @@ def _figures(method: str, scene: str, m: dict[str, Any], fig_dir: Path) -> list[
         ]
     if "gt_centre_world" in pi and "est_centre_world" in pi:
         out.append(
-            plots.plot_trajectory(pi["gt_centre_world"], pi["est_centre_world"], u, f"{base}_trajectory.png", title=title)
+            plots.plot_trajectory(
+                pi["gt_centre_world"], pi["est_centre_world"], u, f"{base}_trajectory.png", title=title
+            )
         )
     return out
 

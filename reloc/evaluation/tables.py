@@ -147,7 +147,9 @@ def format_csv(results: Results, scenes: Sequence[str] | None = None) -> str:
     return buf.getvalue()
 
 
-def write_tables(results: Results, out_dir: str | os.PathLike, scenes: Sequence[str] | None = None) -> tuple[Path, Path]:
+def write_tables(
+    results: Results, out_dir: str | os.PathLike, scenes: Sequence[str] | None = None
+) -> tuple[Path, Path]:
     """Write ``table.md`` and ``table.csv`` into ``out_dir`` (atomically). Returns both paths."""
     out_dir = Path(out_dir)
     md = atomic_write_text(out_dir / "table.md", format_markdown(results, scenes))

@@ -35,7 +35,11 @@ def tiny_checkpoint(tmp_path_factory):
     raw = extract_features(model, imgs)
     train_cvae(model, torch.as_tensor(T), raw_features=raw, cfg=preset.train.replace(iterations=60), progress=False)
     path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
-    meta = {"scene_config": {"family": "corridor", "params": {"landmarks": 0}, "seed": 0, "lighting": "default"},
-            "image_size": 32, "yfov_deg": 70.0, "uncertainty_reference": {"p90_mapped": 1e9}}
+    meta = {
+        "scene_config": {"family": "corridor", "params": {"landmarks": 0}, "seed": 0, "lighting": "default"},
+        "image_size": 32,
+        "yfov_deg": 70.0,
+        "uncertainty_reference": {"p90_mapped": 1e9},
+    }
     model.save(path, meta=meta)
     return path

@@ -24,8 +24,14 @@ def test_gymnasium_check_env_passes_without_warnings(tiny_checkpoint):
     from gymnasium.utils.env_checker import check_env
 
     # the unwrapped env of gym.make, so that it has a spec (the checker re-creates it per render mode)
-    env = gym.make("CVAEReloc-v0", checkpoint=str(tiny_checkpoint), n_samples=8, m_samples=8,
-                   include_image=True, render_mode="rgb_array").unwrapped
+    env = gym.make(
+        "CVAEReloc-v0",
+        checkpoint=str(tiny_checkpoint),
+        n_samples=8,
+        m_samples=8,
+        include_image=True,
+        render_mode="rgb_array",
+    ).unwrapped
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env, skip_render_check=False)
@@ -39,8 +45,7 @@ def test_gymnasium_check_env_passes_without_warnings(tiny_checkpoint):
 def test_continuous_variant_passes_check_env(tiny_checkpoint):
     from gymnasium.utils.env_checker import check_env
 
-    env = gym.make("CVAEReloc-v0", checkpoint=str(tiny_checkpoint), n_samples=8, m_samples=8,
-                   continuous=True).unwrapped
+    env = gym.make("CVAEReloc-v0", checkpoint=str(tiny_checkpoint), n_samples=8, m_samples=8, continuous=True).unwrapped
     check_env(env)
     assert env.action_space.shape == (4,)
 
@@ -83,8 +88,15 @@ def test_info_carries_ground_truth_and_obs_does_not(tiny_checkpoint):
     env = make(tiny_checkpoint)
     obs, info = env.reset(seed=0, options={"start": "mapped"})
     assert set(obs) == {"pose_samples", "uncertainty", "sample_spread"}
-    for key in ("world_from_cam", "t_err_m", "r_err_deg", "closest_t_err_m", "closest_r_err_deg",
-                "distance_to_map_m", "distance_to_map_deg"):
+    for key in (
+        "world_from_cam",
+        "t_err_m",
+        "r_err_deg",
+        "closest_t_err_m",
+        "closest_r_err_deg",
+        "distance_to_map_m",
+        "distance_to_map_deg",
+    ):
         assert key in info
     assert info["world_from_cam"].shape == (4, 4)
     assert info["closest_t_err_m"] <= info["t_err_m"] + 1e-9
@@ -227,10 +239,15 @@ def test_sequence_uncertainty_scores_the_samples_carried_through_the_window(tiny
     samples, T, _ = frames[-1]
     ll_now = env._last["log_lik"]
     g_terms = []
-    for s_tau, T_tau, f_tau in frames[-3:-1]:
+    for _s_tau, T_tau, f_tau in frames[-3:-1]:
         carried = torch.as_tensor(samples).float() @ torch.as_tensor(np.linalg.inv(T) @ T_tau).float()
-        g_terms.append(env.model.log_likelihood(carried[None], m=512, features=f_tau,
-                                                generator=torch.Generator().manual_seed(0))[0].double().mean())
+        g_terms.append(
+            env.model.log_likelihood(carried[None], m=512, features=f_tau, generator=torch.Generator().manual_seed(0))[
+                0
+            ]
+            .double()
+            .mean()
+        )
     by_hand = -(float(np.mean(ll_now)) + sum(float(t) for t in g_terms)) / 3
     assert info["uncertainty_sequence"] == pytest.approx(by_hand, abs=0.05)
     obs, info = env.reset(seed=1)

@@ -4,8 +4,15 @@ import torch
 from reloc import CVAE, CheckpointError, ModelConfig, load_checkpoint
 from reloc.checkpoint import FORMAT_VERSION, read_checkpoint
 
-TINY = ModelConfig(backbone="small_cnn", freeze_backbone=True, image_size=32, resize_shorter=32, hidden_dim=32,
-                   num_layers=3, skip_layer=2)
+TINY = ModelConfig(
+    backbone="small_cnn",
+    freeze_backbone=True,
+    image_size=32,
+    resize_shorter=32,
+    hidden_dim=32,
+    num_layers=3,
+    skip_layer=2,
+)
 
 
 @pytest.fixture

@@ -109,11 +109,44 @@ def assert_orthonormal(R: torch.Tensor, atol: float) -> None:
 # Angles exercising both sides of the Taylor thresholds (1e-2 in f64, 1e-1 in f32), both sides of
 # the near-pi branch switch of so3_log (sin(theta) = 0.5 <=> theta = 150 deg = 2.618 rad) and the
 # limits at 0 and pi.
-ANGLES_F64 = [0.0, 1e-9, 1e-6, 1e-4, 1e-3, 0.0099, 0.0101, 0.099, 0.101, 0.5, 1.0, 2.0, 2.61, 2.63,
-              PI - 1e-2, PI - 1e-3, PI - 1e-6]
+ANGLES_F64 = [
+    0.0,
+    1e-9,
+    1e-6,
+    1e-4,
+    1e-3,
+    0.0099,
+    0.0101,
+    0.099,
+    0.101,
+    0.5,
+    1.0,
+    2.0,
+    2.61,
+    2.63,
+    PI - 1e-2,
+    PI - 1e-3,
+    PI - 1e-6,
+]
 # float32 cannot resolve the sign of the axis at pi - 1e-6 (sin ~ 1e-6 vs eps ~ 6e-8): stop at pi - 1e-3.
-ANGLES_F32 = [0.0, 1e-9, 1e-6, 1e-4, 1e-3, 0.0099, 0.0101, 0.099, 0.101, 0.5, 1.0, 2.0, 2.61, 2.63,
-              PI - 1e-2, PI - 1e-3]
+ANGLES_F32 = [
+    0.0,
+    1e-9,
+    1e-6,
+    1e-4,
+    1e-3,
+    0.0099,
+    0.0101,
+    0.099,
+    0.101,
+    0.5,
+    1.0,
+    2.0,
+    2.61,
+    2.63,
+    PI - 1e-2,
+    PI - 1e-3,
+]
 ANGLE_CASES = [pytest.param(F64, a, id=f"f64-{a:.6g}") for a in ANGLES_F64] + [
     pytest.param(F32, a, id=f"f32-{a:.6g}") for a in ANGLES_F32
 ]
@@ -151,15 +184,18 @@ def test_so3_log_of_exp_is_identity(dtype, angle):
     assert_rel_close(out, w.to(dtype).to(F64), rel=ROT_REL[dtype])
 
 
-@pytest.mark.parametrize("dtype,angle", ANGLE_CASES + [pytest.param(F64, PI, id="f64-pi"),
-                                                       pytest.param(F32, PI, id="f32-pi")])
+@pytest.mark.parametrize(
+    "dtype,angle", ANGLE_CASES + [pytest.param(F64, PI, id="f64-pi"), pytest.param(F32, PI, id="f32-pi")]
+)
 def test_so3_exp_of_log_is_identity(dtype, angle):
     axes = rand_axes(64, gen(2))
     R = torch.from_numpy(Rotation.from_rotvec((axes * angle).numpy()).as_matrix())
     w = G.so3_log(R.to(dtype))
     assert_close(G.so3_exp(w), R.to(dtype), atol=MAT_ATOL[dtype])
     # the angle is recovered exactly, in [0, pi]; the axis up to sign only at exactly pi
-    assert_close(w.norm(dim=-1), torch.full((64,), float(torch.tensor(angle, dtype=dtype)), dtype=F64), atol=MAT_ATOL[dtype])
+    assert_close(
+        w.norm(dim=-1), torch.full((64,), float(torch.tensor(angle, dtype=dtype)), dtype=F64), atol=MAT_ATOL[dtype]
+    )
     if angle > 0:
         cos = (w.to(F64) / w.to(F64).norm(dim=-1, keepdim=True) * axes).sum(-1)
         assert_close(cos.abs() if angle == PI else cos, torch.ones(64, dtype=F64), atol=MAT_ATOL[dtype])
@@ -190,8 +226,9 @@ def test_se3_log_of_exp_is_identity(dtype, angle):
     assert_rel_close(out[:, 3:], xi[:, 3:].to(F64), rel=ROT_REL[dtype])
 
 
-@pytest.mark.parametrize("dtype,angle", ANGLE_CASES + [pytest.param(F64, PI, id="f64-pi"),
-                                                       pytest.param(F32, PI, id="f32-pi")])
+@pytest.mark.parametrize(
+    "dtype,angle", ANGLE_CASES + [pytest.param(F64, PI, id="f64-pi"), pytest.param(F32, PI, id="f32-pi")]
+)
 def test_se3_exp_of_log_is_identity(dtype, angle):
     g = gen(4)
     R = torch.from_numpy(Rotation.from_rotvec((rand_axes(32, g) * angle).numpy()).as_matrix())
@@ -216,17 +253,29 @@ def test_round_trips_on_random_poses(dtype):
 
 def test_so3_exp_matches_scipy():
     g = gen(6)
-    w = torch.cat([rand_rotvecs(300, g, max_angle=PI), rand_axes(len(ANGLES_F64), g) * torch.tensor(ANGLES_F64)[:, None],
-                   3.0 * randn(20, 3, g=g)])  # the last block has angles beyond pi: exp is defined everywhere
+    w = torch.cat(
+        [
+            rand_rotvecs(300, g, max_angle=PI),
+            rand_axes(len(ANGLES_F64), g) * torch.tensor(ANGLES_F64)[:, None],
+            3.0 * randn(20, 3, g=g),
+        ]
+    )  # the last block has angles beyond pi: exp is defined everywhere
     expected = Rotation.from_rotvec(w.numpy()).as_matrix()
     assert_close(G.so3_exp(w), expected, atol=1e-12)
 
 
 def test_so3_log_matches_scipy():
     g = gen(7)
-    R = torch.cat([rand_rotations((300,), g),
-                   torch.from_numpy(Rotation.from_rotvec((rand_axes(len(ANGLES_F64), g)
-                                                          * torch.tensor(ANGLES_F64)[:, None]).numpy()).as_matrix())])
+    R = torch.cat(
+        [
+            rand_rotations((300,), g),
+            torch.from_numpy(
+                Rotation.from_rotvec(
+                    (rand_axes(len(ANGLES_F64), g) * torch.tensor(ANGLES_F64)[:, None]).numpy()
+                ).as_matrix()
+            ),
+        ]
+    )
     expected = torch.from_numpy(Rotation.from_matrix(R.numpy()).as_rotvec())
     out = G.so3_log(R)
     assert_close(out, expected, atol=1e-10)
@@ -316,8 +365,13 @@ def test_known_quaternions():
 
 def test_se3_exp_matches_expm_of_twist_matrix():
     g = gen(12)
-    phi = torch.cat([rand_rotvecs(100, g, max_angle=PI), rand_axes(len(ANGLES_F64), g) * torch.tensor(ANGLES_F64)[:, None],
-                     3.0 * randn(10, 3, g=g)])
+    phi = torch.cat(
+        [
+            rand_rotvecs(100, g, max_angle=PI),
+            rand_axes(len(ANGLES_F64), g) * torch.tensor(ANGLES_F64)[:, None],
+            3.0 * randn(10, 3, g=g),
+        ]
+    )
     xi = torch.cat([3.0 * randn(len(phi), 3, g=g), phi], -1)
     expected = np.stack([expm(twist_matrix(x)) for x in xi.numpy()])
     assert_close(G.se3_exp(xi), expected, atol=1e-10)
@@ -435,8 +489,9 @@ def test_transform_points(dtype):
     out = G.transform_points(A.to(dtype), p.to(dtype))
     assert out.shape == (3, 17, 3) and out.dtype == dtype
     assert_close(out, expected, atol=atol)
-    assert_close(G.transform_points(G.pose_compose(A, B), p), G.transform_points(A, G.transform_points(B, p)),
-                 atol=1e-12)
+    assert_close(
+        G.transform_points(G.pose_compose(A, B), p), G.transform_points(A, G.transform_points(B, p)), atol=1e-12
+    )
     assert_close(G.transform_points(G.pose_inverse(A), G.transform_points(A, p)), p, atol=1e-12)
     # one pose applied to an unbatched point cloud, and a batch of poses to a shared cloud
     assert_close(G.transform_points(A[0], p[0]), expected[0], atol=1e-12)
@@ -513,8 +568,9 @@ def test_rotation_error_properties():
 @pytest.mark.parametrize("dtype", DTYPES)
 def test_rotation_angle_is_norm_of_rotvec(dtype):
     g = gen(25)
-    w = torch.cat([rand_rotvecs(200, g, max_angle=PI),
-                   rand_axes(len(ANGLES_F64), g) * torch.tensor(ANGLES_F64)[:, None]])
+    w = torch.cat(
+        [rand_rotvecs(200, g, max_angle=PI), rand_axes(len(ANGLES_F64), g) * torch.tensor(ANGLES_F64)[:, None]]
+    )
     ang = G.rotation_angle(G.so3_exp(w.to(dtype)))
     assert ang.dtype == dtype
     assert_close(ang, w.norm(dim=-1), atol=1e-12 if dtype == F64 else 2e-6, rtol=1e-12 if dtype == F64 else 1e-6)
@@ -590,10 +646,19 @@ def test_float32_matches_float64_on_moderate_angles():
     T = G.make_pose(R, 2 * randn(500, 3, g=g))
     r6 = randn(500, 6, g=g)
     q = randn(500, 4, g=g)
-    for fn, x in [(G.so3_exp, w), (G.so3_log, R), (G.se3_exp, xi), (G.se3_log, T),
-                  (lambda v: G.se3_log(G.se3_exp(v)), xi), (lambda v: G.so3_log(G.so3_exp(v)), w),
-                  (G.rotation_6d_to_matrix, r6), (G.matrix_to_quaternion_wxyz, R), (G.quaternion_wxyz_to_matrix, q),
-                  (G.pose_inverse, T), (G.rotation_angle, R)]:
+    for fn, x in [
+        (G.so3_exp, w),
+        (G.so3_log, R),
+        (G.se3_exp, xi),
+        (G.se3_log, T),
+        (lambda v: G.se3_log(G.se3_exp(v)), xi),
+        (lambda v: G.so3_log(G.so3_exp(v)), w),
+        (G.rotation_6d_to_matrix, r6),
+        (G.matrix_to_quaternion_wxyz, R),
+        (G.quaternion_wxyz_to_matrix, q),
+        (G.pose_inverse, T),
+        (G.rotation_angle, R),
+    ]:
         assert_close(fn(x.float()), fn(x), atol=1e-5)
     assert_close(G.se3_log(G.se3_exp(xi.float())), xi, atol=1e-5)
     assert_close(G.so3_log(G.so3_exp(w.float())), w, atol=1e-5)

@@ -8,16 +8,15 @@ import torch
 from reloc.checkpoint import CheckpointError
 from reloc.config import get_preset
 from reloc.geometry import make_pose, so3_exp
-from reloc.methods import (UNCERTAINTY_METHODS, CVAEMethod, Prediction, get_method, load_method,
-                           make_method)
+from reloc.methods import UNCERTAINTY_METHODS, CVAEMethod, Prediction, get_method, load_method, make_method
 
-pytestmark = [pytest.mark.filterwarnings("ignore::reloc.diagnostics.LatentCollapseWarning"),
-              pytest.mark.usefixtures("one_thread")]
+pytestmark = [
+    pytest.mark.filterwarnings("ignore::reloc.diagnostics.LatentCollapseWarning"),
+    pytest.mark.usefixtures("one_thread"),
+]
 
 NAMES = ["cvae", "bpn", "rvl", "hrapr"]
 OPTIONS = {"cvae": {"n": 8, "m": 8}, "bpn": {}, "rvl": {"train_masks": 2}, "hrapr": {"radius": 0.3}}
-
-
 
 
 def scene(n, seed, size=32):
@@ -25,8 +24,14 @@ def scene(n, seed, size=32):
     u = torch.rand(n, 3, generator=torch.Generator().manual_seed(seed))
     yy, xx = torch.meshgrid(torch.linspace(0, 1, size), torch.linspace(0, 1, size), indexing="ij")
     a, b, c = (u[:, i, None, None] for i in range(3))
-    img = torch.stack([0.5 + 0.4 * torch.sin(2 * math.pi * (xx + a)), 0.5 + 0.4 * torch.sin(2 * math.pi * (yy + b)),
-                       0.5 + 0.4 * torch.cos(2 * math.pi * (xx + yy) * (0.5 + c))], dim=-1)
+    img = torch.stack(
+        [
+            0.5 + 0.4 * torch.sin(2 * math.pi * (xx + a)),
+            0.5 + 0.4 * torch.sin(2 * math.pi * (yy + b)),
+            0.5 + 0.4 * torch.cos(2 * math.pi * (xx + yy) * (0.5 + c)),
+        ],
+        dim=-1,
+    )
     poses = make_pose(so3_exp(torch.stack([0.3 * u[:, 1], 0.3 * u[:, 2], u[:, 0]], -1)), u.clone())
     return (img * 255).round().to(torch.uint8).numpy(), poses.numpy()
 
@@ -123,8 +128,10 @@ def test_shared_features_give_the_same_predictions(fitted, query, name):
     method = fitted[name]
     assert method.accepts_features
     raw = method.raw_features(query)
-    a, b = _predict(method, query), method.predict(raw_features=raw, n_samples=10,
-                                                   generator=torch.Generator().manual_seed(0))
+    a, b = (
+        _predict(method, query),
+        method.predict(raw_features=raw, n_samples=10, generator=torch.Generator().manual_seed(0)),
+    )
     torch.testing.assert_close(a.point, b.point)
     torch.testing.assert_close(a.uncertainty, b.uncertainty)
 
@@ -144,8 +151,9 @@ def test_cvae_uncertainty_is_minus_the_epistemic_score(fitted, query):
     pred = _predict(method, query)
     torch.testing.assert_close(pred.uncertainty, -pred.extras["score"])
     score = method.model.epistemic_score(query, n=8, m=8, generator=torch.Generator().manual_seed(0))
-    torch.testing.assert_close(method.predict(query, n_samples=8, generator=torch.Generator().manual_seed(0))
-                               .uncertainty, -score)
+    torch.testing.assert_close(
+        method.predict(query, n_samples=8, generator=torch.Generator().manual_seed(0)).uncertainty, -score
+    )
 
 
 def test_bad_inputs(fitted, query):

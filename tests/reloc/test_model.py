@@ -11,12 +11,19 @@ import torch
 
 from reloc import CVAE, ModelConfig, TrainConfig, load_checkpoint
 from reloc.diagnostics import latent_diagnostics
-from reloc.geometry import make_pose, se3_exp, translation_error
+from reloc.geometry import se3_exp, translation_error
 from reloc.noise import se3_residual
 from reloc.train import train_cvae
 
-TINY = ModelConfig(backbone="small_cnn", freeze_backbone=True, image_size=32, resize_shorter=32,
-                   hidden_dim=64, num_layers=3, skip_layer=2)
+TINY = ModelConfig(
+    backbone="small_cnn",
+    freeze_backbone=True,
+    image_size=32,
+    resize_shorter=32,
+    hidden_dim=64,
+    num_layers=3,
+    skip_layer=2,
+)
 
 
 def tiny_model(seed=0, **kw) -> CVAE:
@@ -125,9 +132,18 @@ def train_two_pose_toy(m: CVAE, iterations: int, mc_samples: int, seed: int = 0)
     poses = torch.eye(4).repeat(N, 1, 1)
     poses[1::2, 0, 3] = 4.0
     feat = torch.randn(1, m.feature_dim, generator=torch.Generator().manual_seed(0)).repeat(N, 1)
-    cfg = TrainConfig(iterations=iterations, batch_size=64, lr=3e-3, mc_samples=mc_samples, kl_warmup_iters=0,
-                      kl_ramp_iters=iterations // 4, lr_schedule="cosine", cache_features=True, log_every=iterations,
-                      seed=seed)
+    cfg = TrainConfig(
+        iterations=iterations,
+        batch_size=64,
+        lr=3e-3,
+        mc_samples=mc_samples,
+        kl_warmup_iters=0,
+        kl_ramp_iters=iterations // 4,
+        lr_schedule="cosine",
+        cache_features=True,
+        log_every=iterations,
+        seed=seed,
+    )
     result = train_cvae(m, poses, raw_features=feat, cfg=cfg, progress=False)
     return m, feat[:1], poses, result
 
@@ -155,8 +171,12 @@ def test_importance_sampling_bounds_elbo_and_converges(bimodal):
         t = m.elbo_terms(f, y, 64, torch.Generator().manual_seed(10 + s))
         elbo.append((t["recon"] - t["kl"]).detach())
     elbo = torch.stack(elbo).mean(0)
-    lls = {M: torch.stack([m.log_likelihood(y, features=f, m=M, generator=torch.Generator().manual_seed(20 + s))
-                           for s in range(6)]) for M in (2, 32, 512)}
+    lls = {
+        M: torch.stack(
+            [m.log_likelihood(y, features=f, m=M, generator=torch.Generator().manual_seed(20 + s)) for s in range(6)]
+        )
+        for M in (2, 32, 512)
+    }
     # tighter bound on average: E[log p_IS] >= ELBO, and increasing in M
     assert (lls[512].mean(0) >= elbo - 0.02).all(), (lls[512].mean(0), elbo)
     assert lls[512].mean() >= lls[32].mean() - 0.01 >= lls[2].mean() - 0.02
@@ -184,8 +204,19 @@ TINY_FEATURE_DIM = 256
 def _train_toy(seed, ambiguous, free_bits=0.0):
     m = tiny_model(seed)
     raw, poses = _toy_regression(seed, ambiguous)
-    cfg = TrainConfig(iterations=400, batch_size=64, lr=3e-3, mc_samples=4, kl_warmup_iters=0, kl_ramp_iters=100,
-                      free_bits=free_bits, lr_schedule="cosine", cache_features=True, log_every=400, seed=seed)
+    cfg = TrainConfig(
+        iterations=400,
+        batch_size=64,
+        lr=3e-3,
+        mc_samples=4,
+        kl_warmup_iters=0,
+        kl_ramp_iters=100,
+        free_bits=free_bits,
+        lr_schedule="cosine",
+        cache_features=True,
+        log_every=400,
+        seed=seed,
+    )
     result = train_cvae(m, poses, raw_features=raw, cfg=cfg, progress=False)
     return m, raw, result
 
@@ -214,8 +245,12 @@ def test_collapse_is_detected():
         m, raw, result = _train_toy(0, ambiguous=False)
     assert result.collapsed
     assert result.final["kl"] < 0.05
-    s = m.epistemic_score(features=m.normalize_features(torch.cat([raw[:32], 6 * raw[:32]])), n=8, m=8,
-                          generator=torch.Generator().manual_seed(0))
+    s = m.epistemic_score(
+        features=m.normalize_features(torch.cat([raw[:32], 6 * raw[:32]])),
+        n=8,
+        m=8,
+        generator=torch.Generator().manual_seed(0),
+    )
     assert s.std() < 0.05  # the score is (nearly) constant: uninformative
 
 
@@ -252,8 +287,8 @@ def test_discrete_likelihood_is_the_exact_mixture_over_c(gen):
     C = 3
     m, f, poses = fitted_model(latent_components=C)
     with torch.no_grad():
-        m.decoder.layers[0].weight[:, -(2 + C):-C] = 0  # ignore z, keep c
-        m.decoder.skip.weight[:, -(2 + C):-C] = 0
+        m.decoder.layers[0].weight[:, -(2 + C) : -C] = 0  # ignore z, keep c
+        m.decoder.skip.weight[:, -(2 + C) : -C] = 0
         m.decoder.layers[0].weight[:, -C:].normal_(0, 2.0, generator=gen)
         m.encoder.out.weight.zero_()
         m.encoder.out.bias.zero_()
@@ -296,8 +331,18 @@ def test_input_dependent_noise_learns_the_noise_level_of_each_image():
     level = torch.where(cluster == 0, 0.05, 0.5)[:, None]
     xi = torch.cat([level * torch.randn(N, 3, generator=g), 0.02 * torch.randn(N, 3, generator=g)], -1)
     poses = se3_exp(xi)
-    cfg = TrainConfig(iterations=500, batch_size=64, lr=3e-3, mc_samples=4, kl_warmup_iters=0, kl_ramp_iters=100,
-                      lr_schedule="cosine", cache_features=True, log_every=500, seed=0)
+    cfg = TrainConfig(
+        iterations=500,
+        batch_size=64,
+        lr=3e-3,
+        mc_samples=4,
+        kl_warmup_iters=0,
+        kl_ramp_iters=100,
+        lr_schedule="cosine",
+        cache_features=True,
+        log_every=500,
+        seed=0,
+    )
     train_cvae(m, poses, raw_features=feats, cfg=cfg, progress=False)
     f = m.normalize_features(feats[:2])
     sig = m.noise.sigma_per_dof(f)[:, :3].mean(-1)
@@ -306,9 +351,14 @@ def test_input_dependent_noise_learns_the_noise_level_of_each_image():
     assert set(d["sigma"]) == {"tx", "ty", "tz", "rx", "ry", "rz"}
 
 
-@pytest.mark.parametrize("kw", [{"latent_components": 3}, {"noise_model": "heteroscedastic"},
-                                {"latent_components": 3, "z_fourier_features": 4, "latent_dim": 3,
-                                 "noise_model": "heteroscedastic"}])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"latent_components": 3},
+        {"noise_model": "heteroscedastic"},
+        {"latent_components": 3, "z_fourier_features": 4, "latent_dim": 3, "noise_model": "heteroscedastic"},
+    ],
+)
 def test_options_round_trip_through_a_checkpoint(kw, gen):
     m, f, poses = fitted_model(**kw)
     with torch.no_grad():

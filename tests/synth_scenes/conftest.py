@@ -56,6 +56,15 @@ def tiny_dataset(gl_ok, tmp_path_factory):
     from synth_scenes import GenerateConfig, generate_dataset
 
     out = tmp_path_factory.mktemp("data") / "corridor_train"
-    cfg = GenerateConfig(family="corridor", params={"landmarks": 2}, split="train", frames=6, size=32,
-                         depth=True, seed=1, out=out, progress=False)
+    cfg = GenerateConfig(
+        family="corridor",
+        params={"landmarks": 2},
+        split="train",
+        frames=6,
+        size=32,
+        depth=True,
+        seed=1,
+        out=out,
+        progress=False,
+    )
     return cfg, generate_dataset(cfg)

@@ -8,9 +8,33 @@ from synth_scenes.cli import main, parse_param
 
 def test_generate_and_preview(gl_ok, tmp_path, capsys):
     out = tmp_path / "ood"
-    argv = ["generate", "--family", "room", "--split", "ood", "--ood", "yaw", "--levels", "0", "0.5",
-            "--frames", "2", "--size", "16", "--seed", "3", "--landmarks", "1", "--param", "loops=1",
-            "--lighting", "warm", "--out", str(out), "--quiet"]
+    argv = [
+        "generate",
+        "--family",
+        "room",
+        "--split",
+        "ood",
+        "--ood",
+        "yaw",
+        "--levels",
+        "0",
+        "0.5",
+        "--frames",
+        "2",
+        "--size",
+        "16",
+        "--seed",
+        "3",
+        "--landmarks",
+        "1",
+        "--param",
+        "loops=1",
+        "--lighting",
+        "warm",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     assert main(argv) == 0
     ds = load_dataset(out, load_images=False)
     assert len(ds) == 4 and ds.scene_config.params == {"landmarks": 1, "loops": 1}

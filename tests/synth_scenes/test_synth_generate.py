@@ -85,8 +85,18 @@ def test_interrupted_write_leaves_nothing_readable(gl_ok, tmp_path, monkeypatch)
 
 
 def test_ood_dataset_records_levels_and_distances(gl_ok, tmp_path):
-    out = generate_dataset(GenerateConfig(family="corridor", split="ood", ood="light", levels=(1.0, 0.5, 0.15),
-                                          frames=3, size=16, out=tmp_path / "light", progress=False))
+    out = generate_dataset(
+        GenerateConfig(
+            family="corridor",
+            split="ood",
+            ood="light",
+            levels=(1.0, 0.5, 0.15),
+            frames=3,
+            size=16,
+            out=tmp_path / "light",
+            progress=False,
+        )
+    )
     ds = load_dataset(out)
     assert len(ds) == 9
     np.testing.assert_allclose(ds.meta["level"], np.repeat([1.0, 0.5, 0.15], 3))
@@ -95,9 +105,14 @@ def test_ood_dataset_records_levels_and_distances(gl_ok, tmp_path):
     assert set(ds.meta["ood_family"]) == {"light"} and set(ds.meta["split"]) == {"ood"}
     means = ds.images.reshape(3, 3, -1).mean(axis=(1, 2))
     assert means[0] > means[1] > means[2]
-    lat = load_dataset(generate_dataset(GenerateConfig(family="corridor", split="ood", ood="lateral",
-                                                       frames=4, size=16, out=tmp_path / "lat", progress=False)),
-                       load_images=False)
+    lat = load_dataset(
+        generate_dataset(
+            GenerateConfig(
+                family="corridor", split="ood", ood="lateral", frames=4, size=16, out=tmp_path / "lat", progress=False
+            )
+        ),
+        load_images=False,
+    )
     per_level = lat.meta["distance_m"].reshape(-1, 4).mean(axis=1)
     assert np.all(np.diff(per_level) > 0)
     assert lat.manifest["levels"] == list(make_scene("corridor").default_levels("lateral"))

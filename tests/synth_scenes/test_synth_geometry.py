@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from synth_scenes import intrinsics_from_fov, look_at, opencv_from_opengl, opengl_from_opencv, pose_from_xyz_yaw_pitch
 from synth_scenes import geometry as G
+from synth_scenes import intrinsics_from_fov, look_at, opencv_from_opengl, opengl_from_opencv, pose_from_xyz_yaw_pitch
 
 
 def random_poses(n, seed=0):

@@ -27,8 +27,12 @@ def _directions(preset):
 @pytest.mark.parametrize("name", ["default", "dim", "warm", "bright", "cool"])
 def test_light_rig_is_invariant_under_90_degree_rotations(name):
     preset = LIGHTING_PRESETS[name]
-    rotated = [DirectionalLightSpec(tuple(rot_y(np.pi / 2) @ li.direction), li.color, li.intensity) for li in preset.lights]
-    np.testing.assert_allclose(_directions(preset), _directions(LightingPreset("r", preset.ambient, rotated)), atol=1e-9)
+    rotated = [
+        DirectionalLightSpec(tuple(rot_y(np.pi / 2) @ li.direction), li.color, li.intensity) for li in preset.lights
+    ]
+    np.testing.assert_allclose(
+        _directions(preset), _directions(LightingPreset("r", preset.ambient, rotated)), atol=1e-9
+    )
 
 
 def test_moved_breaks_the_rig_symmetry():

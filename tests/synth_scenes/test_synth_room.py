@@ -32,8 +32,10 @@ def test_symmetric_poses_180_and_landmarks_break_it(renderer, scenes, image_diff
     assert len(S) == 2
     np.testing.assert_allclose(S[1][:3, 3], [-T[0, 3], T[1, 3], -T[2, 3]], atol=1e-9)
     marked = make_scene("room", landmarks=6, seed=1)
-    diffs = [image_diff(renderer.render(marked, P), renderer.render(marked, marked.symmetric_poses(P)[1]))
-             for P in marked.mapped_trajectory(8)]
+    diffs = [
+        image_diff(renderer.render(marked, P), renderer.render(marked, marked.symmetric_poses(P)[1]))
+        for P in marked.mapped_trajectory(8)
+    ]
     assert max(diffs) > 1.0
 
 

@@ -40,9 +40,14 @@ def make_image_scene(n: int, seed: int, size: int = 32) -> tuple[torch.Tensor, t
     u = torch.rand(n, 3, generator=torch.Generator().manual_seed(seed))
     yy, xx = torch.meshgrid(torch.linspace(0, 1, size), torch.linspace(0, 1, size), indexing="ij")
     a, b, c = (u[:, i, None, None] for i in range(3))
-    img = torch.stack([0.5 + 0.4 * torch.sin(2 * math.pi * (xx + a)),
-                       0.5 + 0.4 * torch.sin(2 * math.pi * (yy + b)),
-                       0.5 + 0.4 * torch.cos(2 * math.pi * (xx + yy) * (0.5 + c))], dim=-1)
+    img = torch.stack(
+        [
+            0.5 + 0.4 * torch.sin(2 * math.pi * (xx + a)),
+            0.5 + 0.4 * torch.sin(2 * math.pi * (yy + b)),
+            0.5 + 0.4 * torch.cos(2 * math.pi * (xx + yy) * (0.5 + c)),
+        ],
+        dim=-1,
+    )
     return (img * 255).round().to(torch.uint8), poses_of(u)
 
 
@@ -63,10 +68,14 @@ def tiny(iterations: int = 300, seed: int = 0):
 
 @pytest.fixture(scope="session")
 def scenes():
-    return SimpleNamespace(latent=make_latent_scene, images=make_image_scene, noise_features=noise_features,
-                           noise_images=noise_images, tiny=tiny, feature_dim=FEATURE_DIM)
-
-
+    return SimpleNamespace(
+        latent=make_latent_scene,
+        images=make_image_scene,
+        noise_features=noise_features,
+        noise_images=noise_images,
+        tiny=tiny,
+        feature_dim=FEATURE_DIM,
+    )
 
 
 @pytest.fixture(autouse=True)

@@ -12,8 +12,9 @@ from reloc.model import CVAE
 def test_same_architecture_as_the_cvae_decoder(scenes):
     mcfg, _ = scenes.tiny()
     reg, cvae = PoseRegressor(mcfg), CVAE(mcfg)
-    assert [tuple(layer.weight.shape) for layer in reg.decoder.layers][1:] == \
-        [tuple(layer.weight.shape) for layer in cvae.decoder.layers][1:]
+    assert [tuple(layer.weight.shape) for layer in reg.decoder.layers][1:] == [
+        tuple(layer.weight.shape) for layer in cvae.decoder.layers
+    ][1:]
     assert reg.decoder.layers[0].in_features == cvae.feature_dim  # feature only, no z
     assert reg.decoder.out.out_features == 9 and reg.decoder.skip_layer == cvae.decoder.skip_layer
     assert reg.noise.log_diag.shape == (6,) and reg.noise.offdiag.shape == (15,)
@@ -82,8 +83,9 @@ def test_train_regressor_rejects_bad_inputs(scenes):
     with pytest.raises(ValueError, match="15 feature rows for 16 poses"):
         train_regressor(model, poses, raw_features=feats[:15], cfg=tcfg, progress=False)
     with pytest.raises(ValueError, match="frozen backbone"):
-        train_regressor(PoseRegressor(mcfg.replace(freeze_backbone=False)), poses, raw_features=feats, cfg=tcfg,
-                        progress=False)
+        train_regressor(
+            PoseRegressor(mcfg.replace(freeze_backbone=False)), poses, raw_features=feats, cfg=tcfg, progress=False
+        )
     images, _ = scenes.images(16, seed=0)
     with pytest.raises(ValueError, match="pass images"):
         train_regressor(RVLRegressor(mcfg), poses, raw_features=feats, cfg=tcfg, progress=False)

@@ -13,30 +13,45 @@ from reloc.commands import evaluate
 from reloc.commands.evaluate import EvaluateConfig, main, ood_labels
 from reloc.geometry import make_pose, so3_exp
 
-pytestmark = [pytest.mark.filterwarnings("ignore::reloc.diagnostics.LatentCollapseWarning"),
-              pytest.mark.usefixtures("one_thread")]
-
-
+pytestmark = [
+    pytest.mark.filterwarnings("ignore::reloc.diagnostics.LatentCollapseWarning"),
+    pytest.mark.usefixtures("one_thread"),
+]
 
 
 def _fake_dataset(n, seed, split="test", level=0.0, noise=False):
     u = torch.rand(n, 3, generator=torch.Generator().manual_seed(seed))
     yy, xx = torch.meshgrid(torch.linspace(0, 1, 32), torch.linspace(0, 1, 32), indexing="ij")
     a, b, c = (u[:, i, None, None] for i in range(3))
-    img = torch.stack([0.5 + 0.4 * torch.sin(2 * math.pi * (xx + a)), 0.5 + 0.4 * torch.sin(2 * math.pi * (yy + b)),
-                       0.5 + 0.4 * torch.cos(2 * math.pi * (xx + yy) * (0.5 + c))], dim=-1)
+    img = torch.stack(
+        [
+            0.5 + 0.4 * torch.sin(2 * math.pi * (xx + a)),
+            0.5 + 0.4 * torch.sin(2 * math.pi * (yy + b)),
+            0.5 + 0.4 * torch.cos(2 * math.pi * (xx + yy) * (0.5 + c)),
+        ],
+        dim=-1,
+    )
     if noise:
         img = torch.rand(img.shape, generator=torch.Generator().manual_seed(seed + 1))
     poses = make_pose(so3_exp(torch.stack([0.3 * u[:, 1], 0.3 * u[:, 2], u[:, 0]], -1)), u.clone())
-    meta = {"name": np.array([f"images/{i:06d}.png" for i in range(n)]), "split": np.array([split] * n),
-            "ood_family": np.array(["noise" if noise else "none"] * n), "level": np.full(n, level),
-            "distance_m": np.zeros(n), "distance_deg": np.zeros(n)}
-    return SimpleNamespace(images=(img * 255).round().to(torch.uint8).numpy(),
-                           world_from_cam=poses.double().numpy(), meta=meta)
+    meta = {
+        "name": np.array([f"images/{i:06d}.png" for i in range(n)]),
+        "split": np.array([split] * n),
+        "ood_family": np.array(["noise" if noise else "none"] * n),
+        "level": np.full(n, level),
+        "distance_m": np.zeros(n),
+        "distance_deg": np.zeros(n),
+    }
+    return SimpleNamespace(
+        images=(img * 255).round().to(torch.uint8).numpy(), world_from_cam=poses.double().numpy(), meta=meta
+    )
 
 
-DATASETS = {"train": _fake_dataset(40, 0, split="train"), "test": _fake_dataset(12, 1),
-            "ood": _fake_dataset(10, 2, split="ood", level=1.0, noise=True)}
+DATASETS = {
+    "train": _fake_dataset(40, 0, split="train"),
+    "test": _fake_dataset(12, 1),
+    "ood": _fake_dataset(10, 2, split="ood", level=1.0, noise=True),
+}
 
 
 @pytest.fixture
@@ -52,10 +67,21 @@ def fake_loader(monkeypatch):
 
 
 def _cfg(tmp_path, **kw):
-    base = dict(data=(str(tmp_path / "test"), str(tmp_path / "ood")), out=str(tmp_path / "out"),
-                train=str(tmp_path / "train"), preset="tiny", iterations=20, samples=8, n=8, m=8,
-                method_options={"rvl": {"train_masks": 2}}, pooled=True, figures=False, progress=False,
-                device="cpu")
+    base = dict(
+        data=(str(tmp_path / "test"), str(tmp_path / "ood")),
+        out=str(tmp_path / "out"),
+        train=str(tmp_path / "train"),
+        preset="tiny",
+        iterations=20,
+        samples=8,
+        n=8,
+        m=8,
+        method_options={"rvl": {"train_masks": 2}},
+        pooled=True,
+        figures=False,
+        progress=False,
+        device="cpu",
+    )
     base.update(kw)
     return EvaluateConfig(**base)
 
@@ -93,9 +119,31 @@ def test_trains_predicts_and_reports_then_reloads(fake_loader, tmp_path):
 
 def test_command_line(fake_loader, tmp_path, capsys):
     args = build_parser().parse_args(
-        ["evaluate", "--data", str(tmp_path / "test"), "--methods", "hrapr", "bpn", "--train", str(tmp_path / "train"),
-         "--preset", "tiny", "--iterations", "10", "--samples", "4", "--radius", "0.5", "--out", str(tmp_path / "cli"),
-         "--no-figures", "--no-progress", "--device", "cpu"])
+        [
+            "evaluate",
+            "--data",
+            str(tmp_path / "test"),
+            "--methods",
+            "hrapr",
+            "bpn",
+            "--train",
+            str(tmp_path / "train"),
+            "--preset",
+            "tiny",
+            "--iterations",
+            "10",
+            "--samples",
+            "4",
+            "--radius",
+            "0.5",
+            "--out",
+            str(tmp_path / "cli"),
+            "--no-figures",
+            "--no-progress",
+            "--device",
+            "cpu",
+        ]
+    )
     assert evaluate.run(args) == 0
     assert "hrapr" in capsys.readouterr().out
     metrics = json.loads((tmp_path / "cli" / "metrics.json").read_text())

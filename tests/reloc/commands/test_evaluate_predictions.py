@@ -34,11 +34,25 @@ def write_scene(folder: Path, scene: str, n: int = 15, seed: int = 0) -> None:
 def test_single_scene_via_cli(tmp_path, capsys):
     write_scene(tmp_path, "shop")
     out = tmp_path / "out"
-    rc = cli_main([
-        "evaluate-predictions", "--predictions", str(tmp_path / "shop_predict.txt"),
-        "--ground-truth", str(tmp_path / "shop_gt.txt"), "--uncertainty", str(tmp_path / "shop_uncertainty.txt"),
-        "--method", "CVAE", "--scene", "ShopFacade", "--numbing-threshold", "1.0", "--out", str(out),
-    ])
+    rc = cli_main(
+        [
+            "evaluate-predictions",
+            "--predictions",
+            str(tmp_path / "shop_predict.txt"),
+            "--ground-truth",
+            str(tmp_path / "shop_gt.txt"),
+            "--uncertainty",
+            str(tmp_path / "shop_uncertainty.txt"),
+            "--method",
+            "CVAE",
+            "--scene",
+            "ShopFacade",
+            "--numbing-threshold",
+            "1.0",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     m = json.loads((out / "metrics.json").read_text())
     assert all(k in m for k in REQUIRED) and m["n"] == 15 and m["scene"] == "ShopFacade"
@@ -51,11 +65,15 @@ def test_single_scene_via_cli(tmp_path, capsys):
 def test_folder_of_scenes_gives_per_scene_and_average(tmp_path):
     for i, scene in enumerate(("a", "b")):
         write_scene(tmp_path / "rel", scene, seed=i)
-    out = cmd.main(cmd.EvaluatePredictionsConfig(
-        out=tmp_path / "out", predictions=str(tmp_path / "rel" / "*_predict.txt"),
-        ground_truth=str(tmp_path / "rel" / "{scene}_gt.txt"), uncertainty=str(tmp_path / "rel" / "*_uncertainty.txt"),
-        figures=False,
-    ))
+    out = cmd.main(
+        cmd.EvaluatePredictionsConfig(
+            out=tmp_path / "out",
+            predictions=str(tmp_path / "rel" / "*_predict.txt"),
+            ground_truth=str(tmp_path / "rel" / "{scene}_gt.txt"),
+            uncertainty=str(tmp_path / "rel" / "*_uncertainty.txt"),
+            figures=False,
+        )
+    )
     m = json.loads((out / "metrics.json").read_text())
     assert list(m["scenes"]) == ["a", "b"] and m["average"]["n"] == 30
     assert all(k in m["scenes"]["a"] for k in REQUIRED)
@@ -65,8 +83,18 @@ def test_mismatched_image_names_fail_with_named_images(tmp_path, caplog):
     write_scene(tmp_path, "shop")
     u = tmp_path / "shop_uncertainty.txt"
     u.write_text(u.read_text().replace("seq0/frame00000.png", "seq0/frame99999.png"))
-    args = ["evaluate-predictions", "-p", str(tmp_path / "shop_predict.txt"), "-g", str(tmp_path / "shop_gt.txt"),
-            "-u", str(u), "--out", str(tmp_path / "out"), "--no-figures"]
+    args = [
+        "evaluate-predictions",
+        "-p",
+        str(tmp_path / "shop_predict.txt"),
+        "-g",
+        str(tmp_path / "shop_gt.txt"),
+        "-u",
+        str(u),
+        "--out",
+        str(tmp_path / "out"),
+        "--no-figures",
+    ]
     with caplog.at_level(logging.ERROR):
         assert cli_main(args) == 2
     assert "seq0/frame00000.png" in caplog.text and "seq0/frame99999.png" in caplog.text
@@ -84,7 +112,9 @@ def test_config_validation(tmp_path):
 
 @pytest.mark.skipif(not RELEASE.is_dir(), reason=f"HR-APR release not found at {RELEASE}")
 def test_hrapr_release_mode(tmp_path, capsys):
-    assert cli_main(["evaluate-predictions", "--hrapr-release", str(RELEASE), "--out", str(tmp_path), "--no-figures"]) == 0
+    assert (
+        cli_main(["evaluate-predictions", "--hrapr-release", str(RELEASE), "--out", str(tmp_path), "--no-figures"]) == 0
+    )
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert len(m["scenes"]) == 11 and m["method"] == "HR-APR (PoseNet)"
     assert "| HR-APR (PoseNet) |" in capsys.readouterr().out

@@ -36,7 +36,9 @@ def test_layout_names_and_camera_to_world_convention(tree):
     np.testing.assert_allclose(ds.world_from_cam[1, :3, 3], [1.5, 2.0, -1.0])
     np.testing.assert_allclose(ds.world_from_cam[1, :3, 0], [0, 1, 0], atol=1e-12)  # R = R(q), camera x -> world y
     assert ds.load_image(2)[0, 0, 0] == 80
-    assert load_pose_dataset("ambiguous", tree, "blue_chairs", "test").names[0] == "seq03/rgb_matched/frame-color-0000.png"
+    assert (
+        load_pose_dataset("ambiguous", tree, "blue_chairs", "test").names[0] == "seq03/rgb_matched/frame-color-0000.png"
+    )
 
 
 def test_errors(tree):

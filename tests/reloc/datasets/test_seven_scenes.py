@@ -39,7 +39,11 @@ def tree(tmp_path):
 def test_loads_split_with_camera_to_world_poses(tree):
     root, poses = tree
     ds = load_seven_scenes(root, "chess", "test")
-    assert ds.names == ("seq-02/frame-000000.color.png", "seq-02/frame-000001.color.png", "seq-03/frame-000000.color.png")
+    assert ds.names == (
+        "seq-02/frame-000000.color.png",
+        "seq-02/frame-000001.color.png",
+        "seq-03/frame-000000.color.png",
+    )
     for name, T in zip(ds.names, ds.world_from_cam):
         np.testing.assert_allclose(T, poses[name], atol=1e-7)  # stored camera-to-world, unchanged
     assert ds.world_from_cam.dtype == np.float64 and ds.scene == "chess" and ds.split == "test"

@@ -50,18 +50,26 @@ def test_resolve_pattern_dir_glob(tmp_path):
 def test_pair_and_evaluate_with_higher_is_certain(tmp_path):
     write_scene(tmp_path, "chess")
     write_scene(tmp_path, "fire", seed=1)
-    (files,) = pair_scene_files(tmp_path / "{scene}_predict.txt", tmp_path / "{scene}_test_gt.txt",
-                                tmp_path / "{scene}_simi_20.txt", scene="fire")
+    (files,) = pair_scene_files(
+        tmp_path / "{scene}_predict.txt",
+        tmp_path / "{scene}_test_gt.txt",
+        tmp_path / "{scene}_simi_20.txt",
+        scene="fire",
+    )
     m = evaluate_prediction_files(files, higher_is_certain=True)
     assert m["scene"] == "fire" and m["n"] == 12
     assert m["spearman_translation"] == pytest.approx(1.0)  # -similarity ranks exactly like the error
     (tmp_path / "fire_simi_20.txt").unlink()
     with pytest.raises(ValueError, match=r"uncertainty missing for scene\(s\) \['fire'\]"):
-        pair_scene_files(tmp_path / "{scene}_predict.txt", tmp_path / "{scene}_test_gt.txt", tmp_path / "{scene}_simi_20.txt")
+        pair_scene_files(
+            tmp_path / "{scene}_predict.txt", tmp_path / "{scene}_test_gt.txt", tmp_path / "{scene}_simi_20.txt"
+        )
 
 
 def test_samples_file(tmp_path):
     write_scene(tmp_path, "chess", samples=3)
-    (files,) = pair_scene_files(tmp_path / "chess_predict.txt", tmp_path / "chess_test_gt.txt", tmp_path / "chess_simi_20.txt")
+    (files,) = pair_scene_files(
+        tmp_path / "chess_predict.txt", tmp_path / "chess_test_gt.txt", tmp_path / "chess_simi_20.txt"
+    )
     m = evaluate_prediction_files(files, higher_is_certain=True)
     assert m["error_rule"] == "closest_10%_of_3_samples" and m["n"] == 12

@@ -17,8 +17,19 @@ from reloc.evaluation.hrapr_release import evaluate_hrapr_release, release_scene
 from reloc.evaluation.report import write_report
 
 RELEASE = Path(__file__).resolve().parents[3] / ".." / "shared" / "data" / "hrapr_posenet"
-SCENES = ["chess", "fire", "heads", "office", "pumpkin", "redkitchen", "stairs",
-          "KingsCollege", "OldHospital", "ShopFacade", "StMarysChurch"]
+SCENES = [
+    "chess",
+    "fire",
+    "heads",
+    "office",
+    "pumpkin",
+    "redkitchen",
+    "stairs",
+    "KingsCollege",
+    "OldHospital",
+    "ShopFacade",
+    "StMarysChurch",
+]
 
 pytestmark = pytest.mark.skipif(not RELEASE.is_dir(), reason=f"HR-APR release not found at {RELEASE}")
 
@@ -65,7 +76,7 @@ def test_matches_an_independent_computation(results, scene, family, radius):
 
 
 def test_report(results, tmp_path):
-    (method, per_scene), = results.items()
+    ((method, per_scene),) = results.items()
     out = write_report(results, tmp_path, figures=False)
     m = json.loads((out / "metrics.json").read_text())
     assert list(m["scenes"]) == SCENES and m["average"]["n_scenes"] == 11

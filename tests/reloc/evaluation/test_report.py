@@ -17,8 +17,9 @@ def scene_metrics(seed, n=30, name="s"):
     gt[:, :3, 3] = rng.normal(size=(n, 3))
     est = gt.copy()
     est[:, :3, 3] += rng.normal(size=(n, 3)) * 0.2
-    return evaluate_predictions(est, gt, rng.random(n), scene_name=name, names=[f"im{i}" for i in range(n)],
-                                numbing_threshold_m=0.3)
+    return evaluate_predictions(
+        est, gt, rng.random(n), scene_name=name, names=[f"im{i}" for i in range(n)], numbing_threshold_m=0.3
+    )
 
 
 def test_single_scene_report(tmp_path):
@@ -41,7 +42,11 @@ def test_multi_scene_and_multi_method_shapes(tmp_path):
     assert set(m) == {"method", "scenes", "average"} and set(m["scenes"]) == {"a", "b"}
     assert m["average"]["n"] == 60
     const = dict(per_scene["a"], spearman_rotation=float("nan"))
-    m = json.loads((write_report({"X": per_scene, "Y": {"a": const}}, tmp_path / "two", figures=False) / "metrics.json").read_text())
+    m = json.loads(
+        (
+            write_report({"X": per_scene, "Y": {"a": const}}, tmp_path / "two", figures=False) / "metrics.json"
+        ).read_text()
+    )
     assert set(m["methods"]) == {"X", "Y"}
     assert m["methods"]["Y"]["scenes"]["a"]["spearman_rotation"] is None  # NaN -> null
     assert not (tmp_path / "two" / "figures").exists()

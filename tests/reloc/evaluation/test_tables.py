@@ -11,8 +11,14 @@ from reloc.evaluation.tables import format_csv, format_markdown
 
 
 def metrics(rt, rr, mt, mr, **extra):
-    return {"n": 10, "spearman_translation": rt, "spearman_rotation": rr,
-            "median_translation_m": mt, "median_rotation_deg": mr, **extra}
+    return {
+        "n": 10,
+        "spearman_translation": rt,
+        "spearman_rotation": rr,
+        "median_translation_m": mt,
+        "median_rotation_deg": mr,
+        **extra,
+    }
 
 
 @pytest.fixture
@@ -34,8 +40,20 @@ def test_markdown_layout(results):
 
 
 def test_markdown_numbing_table():
-    res = {"HR-APR": {"chess": metrics(0.5, 0.2, 0.1, 4.0, numbing_threshold_m=0.5, numbing_n_kept=8,
-                                       spearman_translation_filtered=0.4, spearman_rotation_filtered=0.1)}}
+    res = {
+        "HR-APR": {
+            "chess": metrics(
+                0.5,
+                0.2,
+                0.1,
+                4.0,
+                numbing_threshold_m=0.5,
+                numbing_n_kept=8,
+                spearman_translation_filtered=0.4,
+                spearman_rotation_filtered=0.1,
+            )
+        }
+    }
     md = format_markdown(res)
     assert "chess (< 0.5 m)" in md and "0.40 / 0.10 (8/10)" in md
 
