@@ -1,39 +1,43 @@
 """Checkpoints: one file with weights, config, normalisation and a format version.
 
-Layout (a dict saved with ``torch.save``, loadable with ``weights_only=True``)::
+Layout (a dict saved with ``torch.save``, loaded with ``weights_only=True``: no pickled code runs)::
 
-    format: "cvae-reloc-checkpoint"   format_version: 1   kind: "cvae" | "bpn" | ...
+    format: "cvae-reloc-checkpoint"   format_version: 1   kind: a registered method name ("cvae", "bpn", ...)
     model_config: ModelConfig as a dict      init_kwargs: extra constructor arguments (JSON-able)
     state_dict: parameters and buffers (translation normalisation, feature statistics, noise)
     backbone_stored: bool    backbone_fingerprint: SHA-1 of the backbone weights
     meta: free-form JSON-able dict (training config, seed, diagnostics, ...)
 
-A frozen, randomly initialised backbone is not stored: it is rebuilt from ``backbone_seed`` and
-checked against the fingerprint, so a bundled checkpoint stays a few MB.
+A frozen backbone is not stored: a random one is rebuilt from ``backbone_seed``, a pretrained one from
+the weights of its installed package, and either is checked against the fingerprint, so a checkpoint
+stays a few MB. The model class of a kind comes from the one method registry (:mod:`reloc.registry`).
+Every malformed field gives a :class:`CheckpointError` (a ``ValueError``) naming it.
 """
 
 from __future__ import annotations
 
 import logging
-import os
-import tempfile
-from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import torch
 from torch import nn
 
 from reloc.backbones import backbone_fingerprint
 from reloc.config import ModelConfig
+from reloc.io import atomic_torch_save, to_jsonable
+from reloc.registry import METHODS, model_class
 
 logger = logging.getLogger(__name__)
 
 __all__ = [
     "save_checkpoint",
     "load_checkpoint",
+    "read_checkpoint",
+    "model_from_blob",
+    "checkpoint_method_name",
+    "checkpoint_meta",
     "CheckpointError",
-    "MODEL_KINDS",
-    "register_model_kind",
     "FORMAT",
     "FORMAT_VERSION",
 ]
@@ -41,69 +45,36 @@ __all__ = [
 FORMAT = "cvae-reloc-checkpoint"
 FORMAT_VERSION = 1
 
-MODEL_KINDS: dict[str, Callable[..., nn.Module]] = {}
-
 
 class CheckpointError(ValueError):
     """A file is not a (compatible, intact) cvae-reloc checkpoint."""
 
 
-def register_model_kind(kind: str, factory: Callable[..., nn.Module]) -> None:
-    MODEL_KINDS[kind] = factory
-
-
-def _ensure_kinds() -> None:
-    if "cvae" not in MODEL_KINDS:
-        from reloc.model import CVAE
-
-        register_model_kind("cvae", CVAE)
-    try:  # baselines register themselves on import
-        import reloc.baselines  # noqa: F401
-    except ImportError:
-        pass
-
-
-def _stores_backbone(config: ModelConfig) -> bool:
-    return not (config.freeze_backbone and not config.pretrained)
+def stores_backbone(config: ModelConfig) -> bool:
+    """A trained (fine-tuned) backbone is stored; a frozen one is rebuilt when loading."""
+    return not config.freeze_backbone
 
 
 def save_checkpoint(model: nn.Module, path: str | Path, meta: dict | None = None) -> Path:
+    """Write ``model`` (a registered kind) to ``path`` atomically. -> ``path``."""
     path = Path(path)
     config: ModelConfig = model.config
-    stored = _stores_backbone(config)
+    stored = stores_backbone(config)
     state = {k: v.detach().cpu() for k, v in model.state_dict().items() if stored or not k.startswith("backbone.")}
     blob = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "kind": model.kind,
         "model_config": config.to_dict(),
-        "init_kwargs": dict(getattr(model, "init_kwargs", {}) or {}),
+        "init_kwargs": to_jsonable(dict(getattr(model, "init_kwargs", {}) or {})),
         "state_dict": state,
         "backbone_stored": stored,
         "backbone_fingerprint": backbone_fingerprint(model.backbone),
-        "meta": _plain(meta or {}),
+        "meta": to_jsonable(meta or {}),
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; a checkpoint is an ordinary file
-    try:
-        torch.save(blob, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_torch_save(path, blob)
     logger.info("wrote checkpoint %s (%.1f MB)", path, path.stat().st_size / 1e6)
     return path
-
-
-def _plain(meta: dict) -> dict:
-    """JSON round trip: only plain types go into a checkpoint, so it loads with weights_only=True."""
-    import json
-
-    return json.loads(json.dumps(meta, default=str))
 
 
 def read_checkpoint(path: str | Path) -> dict:
@@ -115,48 +86,96 @@ def read_checkpoint(path: str | Path) -> dict:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:
         raise CheckpointError(
-            f"{path} is not a readable cvae-reloc checkpoint (corrupt or wrong file): "
-            f"{type(e).__name__}: {str(e)[:200]}"
+            f"{path} is not a readable cvae-reloc checkpoint (corrupt or wrong file): {type(e).__name__}: {str(e)[:200]}"
         ) from e
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a cvae-reloc checkpoint (missing format tag {FORMAT!r})")
     version = blob.get("format_version")
-    if not isinstance(version, int) or version > FORMAT_VERSION:
+    if not isinstance(version, int) or isinstance(version, bool) or version > FORMAT_VERSION:
         raise CheckpointError(
             f"{path} has checkpoint format version {version!r}; this cvae-reloc reads <= {FORMAT_VERSION}"
         )
-    for key in ("kind", "model_config", "state_dict"):
+    for key, kind in (("kind", str), ("model_config", dict), ("state_dict", dict)):
         if key not in blob:
             raise CheckpointError(f"{path} is missing {key!r}")
+        if not isinstance(blob[key], kind):
+            raise CheckpointError(f"{path}: {key!r} must be a {kind.__name__}, got {type(blob[key]).__name__}")
+    for key in ("init_kwargs", "meta"):
+        if blob.get(key) is not None and not isinstance(blob[key], dict):
+            raise CheckpointError(f"{path}: {key!r} must be a dict, got {type(blob[key]).__name__}")
+    bad = [k for k, v in blob["state_dict"].items() if not isinstance(v, torch.Tensor)]
+    if bad:
+        raise CheckpointError(f"{path}: state_dict entry {bad[0]!r} is not a tensor")
     return blob
+
+
+def _build(path: Path, blob: dict) -> nn.Module:
+    kind = blob["kind"]
+    try:
+        cls = model_class(kind)
+    except KeyError:
+        raise CheckpointError(f"{path}: unknown model kind {kind!r}; known: {sorted(METHODS)}") from None
+    try:
+        config = ModelConfig.from_dict(blob["model_config"])
+    except (TypeError, ValueError) as e:
+        raise CheckpointError(f"{path}: invalid model_config: {e}") from e
+    init_kwargs = blob.get("init_kwargs") or {}
+    try:
+        return cls(config, **init_kwargs)
+    except TypeError as e:
+        raise CheckpointError(f"{path}: init_kwargs {sorted(init_kwargs)} do not fit the {kind} model: {e}") from e
+    except ValueError as e:
+        raise CheckpointError(f"{path}: invalid init_kwargs: {e}") from e
 
 
 def load_checkpoint(path: str | Path, map_location: str | torch.device | None = None) -> nn.Module:
     """Rebuild a model from a checkpoint (in eval mode, on ``map_location`` or the CPU)."""
-    blob = read_checkpoint(path)
-    _ensure_kinds()
-    kind = blob["kind"]
-    if kind not in MODEL_KINDS:
-        raise CheckpointError(f"{path}: unknown model kind {kind!r}; known: {sorted(MODEL_KINDS)}")
-    try:
-        config = ModelConfig.from_dict(blob["model_config"])
-    except (TypeError, ValueError) as e:
-        raise CheckpointError(f"{path}: invalid model config: {e}") from e
-    model = MODEL_KINDS[kind](config, **blob.get("init_kwargs", {}))
-    missing, unexpected = model.load_state_dict(blob["state_dict"], strict=False)
+    return model_from_blob(path, read_checkpoint(path), map_location)
+
+
+def checkpoint_method_name(blob: dict) -> str:
+    """The registered method a checkpoint was written by (its meta), else its model kind."""
+    return str((blob.get("meta") or {}).get("method") or blob["kind"])
+
+
+def model_from_blob(path: str | Path, blob: dict, map_location: str | torch.device | None = None) -> nn.Module:
+    """Rebuild the model of a checkpoint dict returned by :func:`read_checkpoint` (read once)."""
+    path = Path(path)
+    model = _build(path, blob)
+    state = blob["state_dict"]
+    nonfinite = [k for k, v in state.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if nonfinite:
+        raise CheckpointError(f"{path}: weights contain NaN or inf ({', '.join(nonfinite[:3])})")
+    own = model.state_dict()
+    shape_bad = [k for k, v in state.items() if k in own and tuple(own[k].shape) != tuple(v.shape)]
+    if shape_bad:
+        k = shape_bad[0]
+        raise CheckpointError(
+            f"{path}: weight {k!r} has shape {tuple(state[k].shape)} but the model_config builds "
+            f"{tuple(own[k].shape)} (model_config and weights disagree, e.g. hidden_dim)"
+        )
+    missing, unexpected = model.load_state_dict(state, strict=False)
     if not blob.get("backbone_stored", True):
         missing = [k for k in missing if not k.startswith("backbone.")]
     if missing or unexpected:
         raise CheckpointError(
-            f"{path}: weights do not match the {kind} architecture (missing {missing[:5]}, unexpected {unexpected[:5]})"
+            f"{path}: weights do not match the {blob['kind']} architecture "
+            f"(missing {missing[:5]}, unexpected {unexpected[:5]})"
         )
     fp = blob.get("backbone_fingerprint")
     if fp is not None and backbone_fingerprint(model.backbone) != fp:
+        c = model.config
+        source = "its package weights" if c.pretrained else f"seed {c.backbone_seed}"
         raise CheckpointError(
-            f"{path}: the rebuilt backbone (seed {config.backbone_seed}) differs from the one the model was trained with; "
-            "torch/torchvision versions may initialise differently. Retrain or store the backbone."
+            f"{path}: the rebuilt backbone ({c.backbone}, {source}) differs from the one the model was trained "
+            "with; torch/torchvision or weight-package versions may differ. Retrain, or store the backbone."
         )
     model.eval()
     if map_location is not None:
         model.to(map_location)
     return model
+
+
+def checkpoint_meta(path: str | Path) -> dict[str, Any]:
+    """The checkpoint's ``meta`` dict (empty if none)."""
+    return dict(read_checkpoint(path).get("meta") or {})

@@ -1,50 +1,52 @@
-"""The ``reloc`` command line: thin argparse front-ends over ``main(cfg) -> Path`` functions.
+"""The ``reloc`` command line: thin argparse front-ends over the stages' ``main(cfg) -> Path``.
 
-Each subcommand lives in ``reloc/commands/<name>.py`` and exposes ``HELP`` (one line),
-``configure_parser(parser)`` and ``run(args) -> int``. Modules are imported lazily so that
-``reloc --help`` is fast and a broken optional dependency only affects its own command.
+Each subcommand lives in ``reloc/commands/<name>.py`` with ``HELP`` (one line), ``configure_parser``
+and ``run(args) -> int``. A bad input ends in one line on stderr naming the problem, exit status 2.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import logging
 import sys
+from types import ModuleType
 
-# subcommand name -> module under reloc.commands
-COMMANDS: dict[str, str] = {
-    "train": "train",
-    "score": "score",
-    "evaluate": "evaluate",
-    "evaluate-predictions": "evaluate_predictions",
-    "benchmark": "benchmark",
+from reloc.checkpoint import CheckpointError
+from reloc.commands import ablation, benchmark, evaluate, evaluate_predictions, score, train
+from reloc.version import __version__
+from synth_scenes import RenderingUnavailable
+
+__all__ = ["COMMANDS", "build_parser", "main"]
+
+COMMANDS: dict[str, ModuleType] = {
+    "train": train,
+    "score": score,
+    "evaluate": evaluate,
+    "evaluate-predictions": evaluate_predictions,
+    "benchmark": benchmark,
+    "ablation": ablation,
 }
 
-_HELP = {
-    "train": "train a CVAE on a synth_scenes dataset (baselines: reloc evaluate --train)",
-    "score": "sample poses and epistemic scores for a dataset with a trained checkpoint",
-    "evaluate": "evaluate trained methods on a dataset (the paper's protocol)",
-    "evaluate-predictions": "evaluate any method's saved poses + uncertainties",
-    "benchmark": "the uncertainty benchmark (CVAE vs baselines, synthetic scenes)",
-}
+_USER_ERRORS = (
+    ValueError,
+    FileNotFoundError,
+    NotADirectoryError,
+    IsADirectoryError,
+    PermissionError,
+    CheckpointError,
+    RenderingUnavailable,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="reloc", description="CVAE pose regression and epistemic uncertainty")
+    parser.add_argument("--version", action="version", version=f"cvae-reloc {__version__}")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-v info, -vv debug)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module in COMMANDS.items():
-        p = sub.add_parser(name, help=_HELP[name], description=_HELP[name])
-        p.set_defaults(_module=module)
-        try:
-            mod = importlib.import_module(f"reloc.commands.{module}")
-        except ModuleNotFoundError as e:  # command not available in this build
-            if e.name and e.name.startswith("reloc.commands"):
-                p.set_defaults(_missing=True)
-                continue
-            raise
-        mod.configure_parser(p)
+        p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        module.configure_parser(p)
+        p.set_defaults(_run=module.run)
     return parser
 
 
@@ -56,14 +58,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    if getattr(args, "_missing", False):
-        parser.error(f"command {args.command!r} is not available in this build")
-    mod = importlib.import_module(f"reloc.commands.{args._module}")
     try:
-        return int(mod.run(args) or 0)
-    except (ValueError, FileNotFoundError) as e:
-        logging.getLogger("reloc").error("%s", e)
+        return int(args._run(args) or 0)
+    except _USER_ERRORS as e:
+        message = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        print(f"reloc {args.command}: error: {message}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"reloc {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -8,9 +8,101 @@ is for unit tests. Choices the paper does not make are marked [ours] and exposed
 from __future__ import annotations
 
 import dataclasses
+import json
+import math
+import types
+import typing
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
-__all__ = ["ModelConfig", "TrainConfig", "PRESETS", "get_preset"]
+from reloc.backbones import BACKBONES
+
+__all__ = ["ModelConfig", "TrainConfig", "Preset", "PRESETS", "get_preset", "parse_key_values", "replace_checked"]
+
+
+# ----------------------------------------------------------------------------------------------
+# key=value overrides (the CLIs' --model / --train), checked against a dataclass's fields
+
+
+def parse_key_values(items: Sequence[str] | None, what: str = "override") -> dict[str, Any]:
+    """``["latent_dim=4", "lr=1e-3", "name=x"]`` -> ``{"latent_dim": 4, "lr": 0.001, "name": "x"}``.
+
+    Values are parsed as JSON where possible (numbers, true/false, null, lists), else kept as strings.
+    ``ValueError`` names ``what`` (e.g. "--model") and the bad item.
+    """
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, value = str(item).partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"{what}: expected KEY=VALUE, got {item!r}")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
+
+
+def _coerce(value: Any, hint: Any, label: str) -> Any:
+    """``value`` as an instance of the type annotation ``hint`` (int, float, bool, str, X | None, tuple[...])."""
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(hint)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in (a for a in args if a is not type(None)):
+            try:
+                return _coerce(value, arg, label)
+            except ValueError as e:
+                errors.append(str(e))
+        raise ValueError(errors[0] if errors else f"{label}: invalid value {value!r}")
+    if origin is tuple:
+        args = typing.get_args(hint)
+        if not isinstance(value, (list, tuple)) or len(value) != len(args):
+            raise ValueError(f"{label}: expected a list of {len(args)} values, got {value!r}")
+        return tuple(_coerce(v, a, label) for v, a in zip(value, args))
+    if hint is bool:
+        if isinstance(value, bool):
+            return value
+        raise ValueError(f"{label}: expected true or false, got {value!r}")
+    if hint is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+        raise ValueError(f"{label}: expected an integer, got {value!r}")
+    if hint is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        if isinstance(value, str) and value.strip().lower() in ("nan", "inf", "-inf", "infinity", "-infinity"):
+            return float(value)  # parsed, then refused by the config's own range checks
+        raise ValueError(f"{label}: expected a number, got {value!r}")
+    if hint is str:
+        if isinstance(value, str):
+            return value
+        raise ValueError(f"{label}: expected a string, got {value!r}")
+    return value
+
+
+def replace_checked(config: Any, overrides: Mapping[str, Any], what: str = "override") -> Any:
+    """``dataclasses.replace(config, **overrides)`` with one-line errors: an unknown key lists the valid
+    keys, a value of the wrong type names the expected type; the config's own ``__post_init__`` checks
+    then apply (their ``ValueError`` is prefixed with ``what``)."""
+    if not overrides:
+        return config
+    hints = typing.get_type_hints(type(config))
+    names = [f.name for f in dataclasses.fields(config)]
+    unknown = sorted(set(overrides) - set(names))
+    if unknown:
+        plural = "s" if len(unknown) > 1 else ""
+        raise ValueError(f"{what}: unknown key{plural} {', '.join(unknown)}; valid keys: {', '.join(names)}")
+    values = {k: _coerce(v, hints[k], f"{what} {k}={v!r}") for k, v in overrides.items()}
+    try:
+        return dataclasses.replace(config, **values)
+    except ValueError as e:
+        raise ValueError(f"{what}: {e}") from None
 
 
 @dataclass(frozen=True)
@@ -76,8 +168,6 @@ class ModelConfig:
     component_init_scale: float = 5.0
 
     def __post_init__(self) -> None:
-        from reloc.backbones import BACKBONES
-
         if self.noise_model not in ("homoscedastic", "heteroscedastic"):
             raise ValueError(f"noise_model must be 'homoscedastic' or 'heteroscedastic', got {self.noise_model!r}")
         if self.latent_components < 0 or self.latent_components == 1:
@@ -102,8 +192,11 @@ class ModelConfig:
             )
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
-        if self.noise_init_sigma <= 0:
-            raise ValueError(f"noise_init_sigma must be > 0, got {self.noise_init_sigma}")
+        if not (self.noise_init_sigma > 0 and math.isfinite(self.noise_init_sigma)):
+            raise ValueError(f"noise_init_sigma must be a finite number > 0, got {self.noise_init_sigma}")
+        for name in ("leaky_slope", "z_fourier_scale", "component_init_scale"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} must be finite, got {getattr(self, name)}")
         lo, hi = self.logvar_range
         if not lo < hi:
             raise ValueError(f"logvar_range must be (low, high) with low < high, got {self.logvar_range}")
@@ -168,17 +261,29 @@ class TrainConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("iterations", "batch_size", "mc_samples", "log_every"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.lr <= 0 or self.weight_decay < 0:
-            raise ValueError(f"need lr > 0 and weight_decay >= 0, got {self.lr}, {self.weight_decay}")
+        for name, cap in (
+            ("iterations", 10_000_000),
+            ("batch_size", 1_000_000),
+            ("mc_samples", 100_000),
+            ("log_every", 10_000_000),
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= cap:
+                raise ValueError(f"{name} must be an integer in [1, {cap}], got {v!r}")
+        if not (self.lr > 0 and math.isfinite(self.lr)):
+            raise ValueError(f"lr must be a finite number > 0, got {self.lr}")
+        if not (self.weight_decay >= 0 and math.isfinite(self.weight_decay)):
+            raise ValueError(f"weight_decay must be a finite number >= 0, got {self.weight_decay}")
         if self.kl_warmup_iters < 0 or self.kl_ramp_iters < 0:
             raise ValueError("KL warm-up and ramp lengths must be >= 0")
-        if self.free_bits < 0:
-            raise ValueError(f"free_bits must be >= 0, got {self.free_bits}")
+        if not (self.free_bits >= 0 and math.isfinite(self.free_bits)):  # NaN fails both comparisons
+            raise ValueError(f"free_bits must be a finite number >= 0 (nats; 0 = off), got {self.free_bits}")
+        if self.grad_clip is not None and not (self.grad_clip > 0 and math.isfinite(self.grad_clip)):
+            raise ValueError(f"grad_clip must be a finite number > 0 or None, got {self.grad_clip}")
         if self.lr_schedule not in ("constant", "cosine"):
             raise ValueError(f"lr_schedule must be 'constant' or 'cosine', got {self.lr_schedule!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
 
     def kl_weight(self, iteration: int) -> float:
         """beta(it): 0 during warm-up, then linear to 1 over the ramp, then 1."""
@@ -261,7 +366,8 @@ PRESETS: dict[str, Preset] = {
 
 
 def get_preset(name: str) -> Preset:
+    """The named :class:`Preset`; ``ValueError`` listing the names for an unknown one."""
     try:
         return PRESETS[name]
-    except KeyError:
+    except (KeyError, TypeError):
         raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}") from None

@@ -19,6 +19,7 @@ import warnings
 import torch
 
 from reloc.geometry import rotation_error_deg, translation_error
+from reloc.latent import discrete_kl_to_uniform
 from reloc.noise import DOF_NAMES, HeteroscedasticNoise
 
 logger = logging.getLogger(__name__)
@@ -40,8 +41,6 @@ def latent_diagnostics(
     generator: torch.Generator | None = None,
 ) -> dict:
     """features: (B, F) normalised, world_from_cam: (B, 4, 4) -> dict of floats / lists."""
-    from reloc.model import discrete_kl_to_uniform
-
     q, logits = model.encode_full(world_from_cam.to(features), features)
     kl = q.kl_to_standard_normal()
     kl_dim = q.marginal_kl_per_dim().mean(0)

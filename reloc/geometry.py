@@ -21,7 +21,9 @@ Conventions
 from __future__ import annotations
 
 import math
+from typing import Any
 
+import numpy as np
 import torch
 
 __all__ = [
@@ -46,6 +48,9 @@ __all__ = [
     "translation_error",
     "rotation_error_deg",
     "rotation_angle",
+    "check_world_from_cam",
+    "medoid_index",
+    "medoid_pose",
 ]
 
 
@@ -344,7 +349,10 @@ def vec9_to_pose(vec9: torch.Tensor) -> torch.Tensor:
 
 
 def rotation_angle(R: torch.Tensor) -> torch.Tensor:
-    """Geodesic angle of a rotation in radians, in [0, pi]. (..., 3, 3) -> (...)."""
+    """Geodesic angle of a rotation in radians, in [0, pi]. (..., 3, 3) -> (...).
+
+    The package's one geodesic angle: ``atan2(|vee(R)|, (tr R - 1) / 2)``, accurate near 0 and pi
+    where ``arccos((tr R - 1) / 2)`` loses half the digits."""
     _check(R, (3, 3), "R")
     s = so3_vee(R).norm(dim=-1)
     c = 0.5 * (R.diagonal(dim1=-2, dim2=-1).sum(-1) - 1)
@@ -370,3 +378,84 @@ def rotation_error_deg(est_world_from_cam: torch.Tensor, gt_world_from_cam: torc
     _check(est_world_from_cam, (3, 3), "est rotation")
     _check(gt_world_from_cam, (3, 3), "gt rotation")
     return rotation_angle(est_world_from_cam.transpose(-1, -2) @ gt_world_from_cam) * (180.0 / math.pi)
+
+
+# --------------------------------------------------------------------------------------------
+# validation and sample statistics
+
+
+def check_world_from_cam(
+    world_from_cam: Any,
+    name: str = "world_from_cam",
+    *,
+    ndim: int | None = 3,
+    min_count: int = 0,
+    rigid: bool = True,
+    atol: float = 1e-3,
+) -> torch.Tensor:
+    """The package's one pose validator. -> the poses as a float tensor (float64 inputs stay float64).
+
+    world_from_cam: numpy array, tensor or nested lists of shape (N, 4, 4) (``ndim=3``; ``ndim=None``
+    accepts any (..., 4, 4)); ``min_count``: least N. Always checks the shape and that every entry is
+    finite; with ``rigid`` (the default) also that the bottom row is (0, 0, 0, 1) and the rotation is
+    proper (R^T R = I within ``atol``, det R > 0). Raises ``ValueError`` naming ``name``, the first bad
+    pose indices and what is wrong.
+    """
+    if isinstance(world_from_cam, torch.Tensor):
+        T = world_from_cam
+    else:
+        try:
+            T = torch.as_tensor(np.asarray(world_from_cam, dtype=np.float64))
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{name} must be numeric (N, 4, 4) poses, got {type(world_from_cam).__name__}") from e
+    if T.is_complex() or not (T.is_floating_point() or T.dtype in (torch.int32, torch.int64)):
+        raise ValueError(f"{name} must be real-valued poses, got dtype {T.dtype}")
+    if not T.is_floating_point():
+        T = T.double()
+    if T.shape[-2:] != (4, 4) or (ndim is not None and T.dim() != ndim):
+        want = "(N, 4, 4)" if ndim == 3 else ("(4, 4)" if ndim == 2 else "(..., 4, 4)")
+        raise ValueError(f"{name} must have shape {want}, got {tuple(T.shape)}")
+    flat = T.reshape(-1, 4, 4)
+    if flat.shape[0] < min_count:
+        raise ValueError(f"{name}: need at least {min_count} poses, got {flat.shape[0]}")
+
+    def bad(mask: torch.Tensor) -> list[int]:
+        return mask.nonzero().flatten()[:5].tolist()
+
+    finite = torch.isfinite(flat).flatten(1).all(1)
+    if not bool(finite.all()):
+        raise ValueError(f"{name} contains NaN or inf (poses {bad(~finite)})")
+    if rigid:
+        bottom = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=flat.dtype, device=flat.device)
+        row_ok = (flat[:, 3] - bottom).abs().amax(-1) <= 1e-6
+        if not bool(row_ok.all()):
+            raise ValueError(f"{name}: the bottom row of a pose must be [0, 0, 0, 1] (poses {bad(~row_ok)})")
+        R = flat[:, :3, :3].double()
+        ortho = (R.transpose(-1, -2) @ R - torch.eye(3, dtype=R.dtype, device=R.device)).abs().amax((-1, -2))
+        ok = (ortho <= atol) & (torch.linalg.det(R) > 0)
+        if not bool(ok.all()):
+            raise ValueError(
+                f"{name}: rotations must be proper rotation matrices (R^T R = I, det R = +1) (poses {bad(~ok)})"
+            )
+    return T
+
+
+def medoid_index(samples_world_from_cam: torch.Tensor) -> torch.Tensor:
+    """Index (B,) of each set's medoid: the sample with the smallest summed distance to the others,
+    distance = camera-centre distance (m) + geodesic rotation angle (rad). (B, S, 4, 4) -> (B,) long."""
+    _check(samples_world_from_cam, (4, 4), "samples_world_from_cam")
+    if samples_world_from_cam.dim() != 4:
+        raise ValueError(
+            f"samples_world_from_cam must have shape (B, S, 4, 4), got {tuple(samples_world_from_cam.shape)}"
+        )
+    t = samples_world_from_cam[..., :3, 3]
+    R = samples_world_from_cam[..., :3, :3]
+    d = torch.cdist(t, t) + rotation_angle(R[:, :, None].transpose(-1, -2) @ R[:, None])  # (B, S, S)
+    return d.sum(-1).argmin(-1)
+
+
+def medoid_pose(samples_world_from_cam: torch.Tensor) -> torch.Tensor:
+    """The package's one medoid (METHOD.md §4, [ours]): (B, S, 4, 4) -> (B, 4, 4), robust to
+    multi-modal sample sets (unlike the mean, it is always one of the samples)."""
+    idx = medoid_index(samples_world_from_cam)
+    return samples_world_from_cam[torch.arange(samples_world_from_cam.shape[0], device=idx.device), idx]

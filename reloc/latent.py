@@ -13,7 +13,13 @@ from dataclasses import dataclass
 
 import torch
 
-__all__ = ["GaussianPosterior", "num_posterior_params", "posterior_from_params", "standard_normal_log_prob"]
+__all__ = [
+    "GaussianPosterior",
+    "num_posterior_params",
+    "posterior_from_params",
+    "standard_normal_log_prob",
+    "discrete_kl_to_uniform",
+]
 
 _LOG_2PI = math.log(2 * math.pi)
 
@@ -91,3 +97,9 @@ def posterior_from_params(
 def standard_normal_log_prob(z: torch.Tensor) -> torch.Tensor:
     """log N(z; 0, I). (..., D) -> (...)."""
     return -0.5 * (z.shape[-1] * _LOG_2PI + (z * z).sum(-1))
+
+
+def discrete_kl_to_uniform(logits: torch.Tensor) -> torch.Tensor:
+    """KL(q(c) || U{C}) = sum_c q log(C q) for logits (..., C) of q. -> (...)."""
+    log_q = torch.log_softmax(logits, -1)
+    return (log_q.exp() * (log_q + math.log(logits.shape[-1]))).sum(-1)

@@ -22,124 +22,39 @@ randomness goes through an optional ``torch.Generator`` (same seed -> identical 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
 
-from reloc.backbones import build_backbone
-from reloc.config import ModelConfig
-from reloc.geometry import make_pose, matrix_to_rotation_6d, rotation_6d_to_matrix
-from reloc.latent import GaussianPosterior, num_posterior_params, posterior_from_params, standard_normal_log_prob
+from reloc.config import ModelConfig, TrainConfig
+from reloc.diagnostics import check_collapse, latent_diagnostics
+from reloc.geometry import check_world_from_cam, medoid_pose
+from reloc.latent import (
+    GaussianPosterior,
+    discrete_kl_to_uniform,
+    num_posterior_params,
+    posterior_from_params,
+    standard_normal_log_prob,
+)
 from reloc.networks import ResidualMLP
 from reloc.noise import CholeskyNoise, HeteroscedasticNoise, se3_residual
-from reloc.normalization import TranslationNormalizer
+from reloc.posemodel import PoseModel
+from reloc.rng import Generators, rand, randn, slice_generators
 
-__all__ = ["CVAE", "discrete_kl_to_uniform", "init_backbone_features", "prepare_images", "rand", "randn"]
-
-
-def randn(shape: tuple[int, ...], *, like: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
-    """Standard normal draws with the dtype/device of ``like`` from ``generator`` (any device)."""
-    if generator is None:
-        return torch.randn(shape, dtype=like.dtype, device=like.device)
-    out = torch.randn(shape, dtype=like.dtype, device=generator.device, generator=generator)
-    return out.to(like.device)
+__all__ = ["CVAE"]
 
 
-def rand(shape: tuple[int, ...], *, like: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
-    """Uniform [0, 1) draws with the dtype/device of ``like`` from ``generator`` (any device)."""
-    if generator is None:
-        return torch.rand(shape, dtype=like.dtype, device=like.device)
-    return torch.rand(shape, dtype=like.dtype, device=generator.device, generator=generator).to(like.device)
-
-
-def discrete_kl_to_uniform(logits: torch.Tensor) -> torch.Tensor:
-    """KL(q(c) || U{C}) = sum_c q log(C q) for logits (..., C) of q. -> (...)."""
-    log_q = torch.log_softmax(logits, -1)
-    return (log_q.exp() * (log_q + math.log(logits.shape[-1]))).sum(-1)
-
-
-def prepare_images(images: Any, image_size: int, resize_shorter: int, device: torch.device) -> torch.Tensor:
-    """uint8 (B, H, W, 3) or float (B, 3, H, W) in [0, 1] -> float32 (B, 3, S, S) on ``device``.
-
-    Resizes so the shorter edge is ``resize_shorter`` (if it is not already) and centre-crops to
-    ``image_size`` (METHOD.md §6, test-time pipeline).
-    """
-    if isinstance(images, np.ndarray):
-        images = torch.from_numpy(np.ascontiguousarray(images))
-    if not isinstance(images, torch.Tensor):
-        raise TypeError(f"images must be a numpy array or torch tensor, got {type(images).__name__}")
-    if images.dtype == torch.uint8:
-        if images.dim() == 3:
-            images = images[None]
-        if images.dim() != 4 or images.shape[-1] != 3:
-            raise ValueError(f"uint8 images must have shape (B, H, W, 3), got {tuple(images.shape)}")
-        x = images.to(device).permute(0, 3, 1, 2).float() / 255.0
-    elif images.is_floating_point():
-        if images.dim() == 3:
-            images = images[None]
-        if images.dim() != 4 or images.shape[1] != 3:
-            raise ValueError(f"float images must have shape (B, 3, H, W) in [0, 1], got {tuple(images.shape)}")
-        x = images.to(device=device, dtype=torch.float32)
-        if not torch.isfinite(x).all():
-            raise ValueError("images contain NaN or inf")
-    else:
-        raise TypeError(f"images must be uint8 or floating point, got dtype {images.dtype}")
-    h, w = x.shape[-2:]
-    if min(h, w) != resize_shorter:
-        s = resize_shorter / min(h, w)
-        x = F.interpolate(
-            x, size=(max(1, round(h * s)), max(1, round(w * s))), mode="bilinear", align_corners=False, antialias=True
-        )
-    h, w = x.shape[-2:]
-    if (h, w) != (image_size, image_size):
-        top, left = (h - image_size) // 2, (w - image_size) // 2
-        x = x[..., top : top + image_size, left : left + image_size]
-    return x
-
-
-def init_backbone_features(module: nn.Module, config: ModelConfig, *, channels_last: bool = False) -> int:
-    """Give ``module`` its backbone and feature pipeline state; returns the feature dimension F.
-
-    Sets ``backbone`` (frozen and in eval mode if ``config.freeze_backbone``; channels-last weights
-    if ``channels_last``), ``feature_dim``, the z-scoring buffers ``feature_mean`` / ``feature_std``
-    (F,) and the translation ``normalizer``, as used by :class:`CVAE` and the baseline regressors.
-    """
-    module.backbone = build_backbone(config.backbone, pretrained=config.pretrained, seed=config.backbone_seed)
-    if channels_last:
-        module.backbone.to(memory_format=torch.channels_last)
-    module.feature_dim = feat_dim = module.backbone.feature_dim
-    if config.freeze_backbone:
-        for p in module.backbone.parameters():
-            p.requires_grad_(False)
-        module.backbone.eval()
-    module.register_buffer("feature_mean", torch.zeros(feat_dim))
-    module.register_buffer("feature_std", torch.ones(feat_dim))
-    module.normalizer = TranslationNormalizer()
-    return feat_dim
-
-
-def _check_poses(world_from_cam: torch.Tensor, name: str = "world_from_cam") -> None:
-    if not isinstance(world_from_cam, torch.Tensor):
-        raise TypeError(f"{name} must be a torch.Tensor, got {type(world_from_cam).__name__}")
-    if world_from_cam.shape[-2:] != (4, 4):
-        raise ValueError(f"{name} must have shape (..., 4, 4), got {tuple(world_from_cam.shape)}")
-    if not torch.isfinite(world_from_cam).all():
-        raise ValueError(f"{name} contains NaN or inf")
-
-
-class CVAE(nn.Module):
+class CVAE(PoseModel):
     """Conditional VAE over SE(3) camera poses, conditioned on an image."""
 
     kind = "cvae"
 
     def __init__(self, config: ModelConfig | None = None) -> None:
-        super().__init__()
-        self.config = config = config or ModelConfig()
-        feat_dim = init_backbone_features(self, config, channels_last=True)  # ~15% faster convolutions on CPU
+        super().__init__(config)
+        config = self.config
+        feat_dim = self.feature_dim
         D, C = config.latent_dim, config.latent_components
         enc_in = 9 + (feat_dim if config.encoder_uses_image else 0)
         self.encoder = ResidualMLP(
@@ -176,92 +91,15 @@ class CVAE(nn.Module):
             self.noise = HeteroscedasticNoise(feat_dim, 6, config.noise_init_sigma)
         else:
             self.noise = CholeskyNoise(6, config.noise_init_sigma)
-        # start the posterior near the prior (log-variance 0) and decoded poses near the data (see fit_data_stats)
+        # start the posterior near the prior (log-variance 0) and decoded poses near the data (fit_data_stats)
         nn.init.zeros_(self.encoder.out.bias)
 
-    # ------------------------------------------------------------------------------------------
-    # data statistics (fitted once on the training set)
-
-    @property
-    def device(self) -> torch.device:
-        return self.feature_mean.device
-
-    def train(self, mode: bool = True) -> CVAE:
-        super().train(mode)
-        if self.config.freeze_backbone:
-            self.backbone.eval()  # a frozen backbone keeps its BatchNorm statistics
-        return self
-
     @torch.no_grad()
-    def fit_data_stats(self, world_from_cam: torch.Tensor, raw_features: torch.Tensor | None = None) -> None:
-        """Fit translation normalisation (and feature z-scoring) on training data; init output biases.
-
-        world_from_cam: (N, 4, 4) training poses; raw_features: (N, F) backbone outputs.
-        """
-        _check_poses(world_from_cam)
-        norm = TranslationNormalizer.fit(world_from_cam.detach().cpu().float())
-        self.normalizer.low.copy_(norm.low)
-        self.normalizer.scale.copy_(norm.scale)
-        if raw_features is not None and self.config.feature_norm:
-            rf = raw_features.detach().float()
-            self.feature_mean.copy_(rf.mean(0).to(self.device))
-            self.feature_std.copy_(rf.std(0).clamp_min(1e-6).to(self.device))
-        # decoder output bias: mean normalised translation and the chordal mean rotation
-        wfc = world_from_cam.detach().to(self.device, torch.float32)
-        t_mean = self.normalizer.normalize(wfc[:, :3, 3]).mean(0)
-        if self.config.bounded_translation:
-            t_mean = torch.logit(t_mean.clamp(1e-3, 1 - 1e-3))
-        U, _, Vh = torch.linalg.svd(wfc[:, :3, :3].mean(0))
-        R_mean = (
-            U @ torch.diag(torch.tensor([1.0, 1.0, torch.linalg.det(U @ Vh).sign().item()], device=self.device)) @ Vh
-        )
-        self.decoder.out.bias.copy_(torch.cat([t_mean, matrix_to_rotation_6d(R_mean)]))
-
-    # ------------------------------------------------------------------------------------------
-    # features
-
-    def preprocess(self, images: Any) -> torch.Tensor:
-        return prepare_images(images, self.config.image_size, self.config.resize_shorter, self.device)
-
-    def raw_features(self, images: Any, batch_size: int | None = None) -> torch.Tensor:
-        """Backbone output (B, F) without z-scoring; gradients flow only for a trainable backbone."""
-        if batch_size is None:
-            x = self.preprocess(images).contiguous(memory_format=torch.channels_last)
-            with torch.set_grad_enabled(torch.is_grad_enabled() and not self.config.freeze_backbone):
-                return self.backbone(x)
-        chunks = [self.raw_features(images[i : i + batch_size]) for i in range(0, len(images), batch_size)]
-        return torch.cat(chunks)
-
-    def normalize_features(self, raw: torch.Tensor) -> torch.Tensor:
-        return (raw - self.feature_mean) / self.feature_std
-
-    def features(self, images: Any, batch_size: int | None = None) -> torch.Tensor:
-        """Image -> normalised feature (B, F), the decoder's conditioning input."""
-        return self.normalize_features(self.raw_features(images, batch_size))
-
-    def _resolve_features(self, images: Any, features: torch.Tensor | None) -> torch.Tensor:
-        if features is None:
-            if images is None:
-                raise ValueError("pass images or features=")
-            return self.features(images)
-        if features.dim() != 2 or features.shape[-1] != self.feature_dim:
-            raise ValueError(f"features must have shape (B, {self.feature_dim}), got {tuple(features.shape)}")
-        return features.to(self.device)
+    def reset_output_bias(self, bias9: torch.Tensor) -> None:
+        self.decoder.out.bias.copy_(bias9)
 
     # ------------------------------------------------------------------------------------------
     # encoder / decoder
-
-    def pose_to_input(self, world_from_cam: torch.Tensor) -> torch.Tensor:
-        """(..., 4, 4) -> (..., 9): normalised translation and 6-d rotation."""
-        t = self.normalizer.normalize(world_from_cam[..., :3, 3])
-        return torch.cat([t, matrix_to_rotation_6d(world_from_cam[..., :3, :3])], dim=-1)
-
-    def output_to_pose(self, out: torch.Tensor) -> torch.Tensor:
-        """Decoder output (..., 9) -> world_from_cam (..., 4, 4)."""
-        t_norm = out[..., :3]
-        if self.config.bounded_translation:
-            t_norm = torch.sigmoid(t_norm)
-        return make_pose(rotation_6d_to_matrix(out[..., 3:]), self.normalizer.denormalize(t_norm))
 
     def encode_full(
         self, world_from_cam: torch.Tensor, features: torch.Tensor | None = None
@@ -288,7 +126,7 @@ class CVAE(nn.Module):
         return self.config.latent_dim + self.config.latent_components
 
     def sample_latent(
-        self, shape: tuple[int, ...], *, like: torch.Tensor, generator: torch.Generator | None = None
+        self, shape: tuple[int, ...], *, like: torch.Tensor, generator: Generators = None
     ) -> torch.Tensor:
         """Prior draws of the decoder's latent: z ~ N(0, I) (..., D) [, one_hot(c), c ~ U{0..C-1}]. -> (*shape, D [+ C])."""
         z = randn((*shape, self.config.latent_dim), like=like, generator=generator)
@@ -360,6 +198,33 @@ class CVAE(nn.Module):
         return {"recon": recon, "kl": kl + kl_c, "kl_discrete": kl_c, "posterior": q, "logits_c": logits}
 
     # ------------------------------------------------------------------------------------------
+    # training hooks (reloc.training.train_model)
+
+    def training_loss(
+        self,
+        features: torch.Tensor,
+        world_from_cam: torch.Tensor,
+        generator: torch.Generator,
+        iteration: int,
+        cfg: TrainConfig,
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Negative ELBO with the KL weight beta(iteration) and free bits on the batch-mean KL (METHOD.md §3)."""
+        terms = self.elbo_terms(features, world_from_cam, cfg.mc_samples, generator)
+        recon, kl = terms["recon"].mean(), terms["kl"].mean()
+        beta = cfg.kl_weight(iteration)
+        kl_term = torch.clamp(kl, min=cfg.free_bits) if cfg.free_bits > 0 else kl
+        loss = -(recon - beta * kl_term)
+        return loss, {"beta": torch.tensor(beta), "recon": recon, "kl_batch": kl, "elbo": recon - kl}
+
+    def training_diagnostics(
+        self, features: torch.Tensor, world_from_cam: torch.Tensor, generator: torch.Generator
+    ) -> dict[str, Any]:
+        return latent_diagnostics(self, features, world_from_cam, generator=generator)
+
+    def on_training_end(self, result: Any) -> None:
+        result.collapsed = check_collapse(result.final) if result.final else False
+
+    # ------------------------------------------------------------------------------------------
     # sampling and scoring API
 
     @torch.no_grad()
@@ -369,12 +234,12 @@ class CVAE(nn.Module):
         n: int = 100,
         *,
         features: torch.Tensor | None = None,
-        generator: torch.Generator | None = None,
+        generator: Generators = None,
     ) -> torch.Tensor:
         """Pose samples y_hat_i = f(z_i, x), z_i ~ N(0, I): -> (B, n, 4, 4) world_from_cam."""
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
-        feats = self._resolve_features(images, features)
+        feats = self.resolve_features(images, features)
         return self.decode(feats, self.sample_latent((feats.shape[0], n), like=feats, generator=generator))
 
     @torch.no_grad()
@@ -401,7 +266,7 @@ class CVAE(nn.Module):
         m: int = 100,
         *,
         features: torch.Tensor | None = None,
-        generator: torch.Generator | None = None,
+        generator: Generators = None,
         max_rows: int = 65536,
     ) -> torch.Tensor:
         """Importance-sampled log p(y | x) (Eq. 3), proposal q(z | y):
@@ -411,11 +276,12 @@ class CVAE(nn.Module):
         With a discrete latent (C values, uniform prior) the sum over c is exact:
         log p(y|x) ~= logsumexp_{c,j} [log p(y|z_j,c,x) + log p(z_j) - log q(z_j|y)] - log M - log C.
         world_from_cam: (B, 4, 4) -> (B,), or (B, P, 4, 4) -> (B, P) (P poses per image).
+        ``generator``: one generator, or B generators (one per image, :mod:`reloc.rng`).
         """
-        _check_poses(world_from_cam)
+        check_world_from_cam(world_from_cam, ndim=None, rigid=False)
         if m < 1:
             raise ValueError(f"m must be >= 1, got {m}")
-        feats = self._resolve_features(images, features)
+        feats = self.resolve_features(images, features)
         single = world_from_cam.dim() == 3
         y = world_from_cam[:, None] if single else world_from_cam
         if y.dim() != 4 or y.shape[0] != feats.shape[0]:
@@ -431,7 +297,7 @@ class CVAE(nn.Module):
             f, yb = feats[b0 : b0 + step], y[b0 : b0 + step]
             b = yb.shape[0]
             q = self.encode(yb, f)  # (b, P, D)
-            eps = randn((b, P, m, self.config.latent_dim), like=f, generator=generator)
+            eps = randn((b, P, m, self.config.latent_dim), like=f, generator=slice_generators(generator, b0, b0 + b))
             z = q.rsample(eps)  # (b, P, M, D)
             zc = self._with_components(z)  # (b, P, C * M, D [+ C])
             y_hat = self.decode(f, zc.reshape(b, P * C * m, -1)).reshape(b, P, C, m, 4, 4)
@@ -449,7 +315,7 @@ class CVAE(nn.Module):
         m: int = 100,
         *,
         features: torch.Tensor | None = None,
-        generator: torch.Generator | None = None,
+        generator: Generators = None,
         return_samples: bool = False,
         max_rows: int = 65536,
         aggregate: str = "mean",
@@ -463,7 +329,7 @@ class CVAE(nn.Module):
         """
         if aggregate not in ("mean", "median"):
             raise ValueError(f"aggregate must be 'mean' or 'median', got {aggregate!r}")
-        feats = self._resolve_features(images, features)
+        feats = self.resolve_features(images, features)
         samples = self.sample_poses(n=n, features=feats, generator=generator)
         ll = self.log_likelihood(samples, m=m, features=feats, generator=generator, max_rows=max_rows)
         score = ll.mean(-1) if aggregate == "mean" else ll.median(-1).values
@@ -474,23 +340,3 @@ class CVAE(nn.Module):
     def uncertainty(self, images: Any = None, n: int = 100, m: int = 100, **kw) -> torch.Tensor:
         """Epistemic uncertainty = -epistemic_score (a negative log-likelihood; higher = less certain)."""
         return -self.epistemic_score(images, n, m, **kw)
-
-    # ------------------------------------------------------------------------------------------
-    # persistence
-
-    def save(self, path: str | Path, meta: dict | None = None) -> Path:
-        """Write a checkpoint (weights, config, normalisation, format version) atomically."""
-        from reloc.checkpoint import save_checkpoint
-
-        return save_checkpoint(self, path, meta=meta)
-
-
-def medoid_pose(samples: torch.Tensor) -> torch.Tensor:
-    """samples (B, S, 4, 4) -> (B, 4, 4): the sample minimising the summed (metres + radians) distance."""
-    t = samples[..., :3, 3]
-    dt = torch.cdist(t, t)  # (B, S, S)
-    R = samples[..., :3, :3]
-    cos = ((torch.einsum("bsij,btij->bst", R, R) - 1) / 2).clamp(-1, 1)
-    d = dt + torch.arccos(cos)
-    idx = d.sum(-1).argmin(-1)
-    return samples[torch.arange(samples.shape[0], device=samples.device), idx]

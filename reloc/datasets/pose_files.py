@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from reloc.datasets.atomic_io import atomic_write_text
 from reloc.datasets.conventions import centre_quaternion_from_world_from_cam, world_from_cam_from_centre_quaternion
+from reloc.io import atomic_write_text
 
 __all__ = [
     "iter_records",

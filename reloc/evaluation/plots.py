@@ -22,7 +22,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
-from reloc.datasets.atomic_io import atomic_path
+from reloc.io import atomic_path
 from reloc.metrics import as_numpy, rescale_to_error, sparsification_curve
 
 __all__ = ["save_figure", "plot_uncertainty_vs_error", "plot_sparsification", "plot_trajectory", "top_down_axes"]

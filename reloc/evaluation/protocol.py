@@ -19,7 +19,9 @@ import logging
 from typing import Any
 
 import numpy as np
+import torch
 
+from reloc.geometry import medoid_pose
 from reloc.metrics import (
     as_numpy,
     auroc,
@@ -58,6 +60,7 @@ SCALAR_KEYS = (
     "median_rotation_deg",
     "spearman_translation",
     "spearman_rotation",
+    "spearman_distance",
     "numbing_threshold_m",
     "numbing_n_kept",
     "spearman_translation_filtered",
@@ -73,12 +76,10 @@ SCALAR_KEYS = (
 
 
 def medoid_centres(samples_world_from_cam: np.ndarray) -> np.ndarray:
-    """Point estimate of a sample set for plotting: per image, the sample centre with the smallest
-    summed distance to the other sample centres (a medoid, robust to multi-modal sets, unlike the
-    mean). (N, S, 4, 4) -> (N, 3)."""
-    c = samples_world_from_cam[..., :3, 3]  # (N, S, 3)
-    d = np.linalg.norm(c[:, :, None] - c[:, None], axis=-1).sum(-1)  # (N, S)
-    return c[np.arange(c.shape[0]), d.argmin(axis=1)]
+    """Point estimate of a sample set for plotting: the camera centre of each set's medoid
+    (:func:`reloc.geometry.medoid_pose`, robust to multi-modal sets). (N, S, 4, 4) -> (N, 3)."""
+    pose = medoid_pose(torch.from_numpy(np.ascontiguousarray(samples_world_from_cam, dtype=np.float64)))
+    return pose[:, :3, 3].numpy()
 
 
 def evaluate_errors(
@@ -87,12 +88,16 @@ def evaluate_errors(
     uncertainty: Any,
     *,
     is_ood: Any | None = None,
+    distance: Any | None = None,
     numbing_threshold_m: float | None = None,
     scene_name: str = "scene",
     error_rule: str = "point",
     n_bins: int = 20,
 ) -> dict[str, Any]:
-    """Metrics from per-image errors (N,), (N,) and uncertainties (N,) (higher = less certain)."""
+    """Metrics from per-image errors (N,), (N,) and uncertainties (N,) (higher = less certain).
+
+    ``distance`` (N,): optional distance of each frame to the training distribution (e.g. along an
+    OOD axis); adds ``spearman_distance`` = rho(uncertainty, distance)."""
     t = as_numpy(t_err_m, "t_err_m")
     r = as_numpy(r_err_deg, "r_err_deg")
     u = as_numpy(uncertainty, "uncertainty")
@@ -116,6 +121,11 @@ def evaluate_errors(
         "spearman_translation": spearman(u, t),
         "spearman_rotation": spearman(u, r),
     }
+    if distance is not None:
+        dist = as_numpy(distance, "distance")
+        if dist.shape != (n,):
+            raise ValueError(f"distance must have shape ({n},), got {dist.shape}")
+        out["spearman_distance"] = spearman(u, dist)
     if numbing_threshold_m is not None:
         rho_t, n_kept = filtered_spearman(u, t, numbing_threshold_m)
         rho_r, _ = filtered_spearman(u, r, numbing_threshold_m, filter_error=t)
@@ -160,6 +170,7 @@ def evaluate_predictions(
     uncertainty: Any,
     *,
     is_ood: Any | None = None,
+    distance: Any | None = None,
     numbing_threshold_m: float | None = None,
     scene_name: str = "scene",
     names: list[str] | None = None,
@@ -170,7 +181,8 @@ def evaluate_predictions(
 
     est_world_from_cam: (N, 4, 4) point estimates or (N, S, 4, 4) samples; gt_world_from_cam:
     (N, 4, 4); uncertainty: (N,), higher = less certain; is_ood: optional (N,) bool (True = OOD),
-    adds ``auroc_ood``; numbing_threshold_m: optional translation threshold of the numbing analysis.
+    adds ``auroc_ood``; distance: optional (N,) distance to the training distribution, adds
+    ``spearman_distance``; numbing_threshold_m: optional translation threshold of the numbing analysis.
 
     Returns a dict with ``scene``, ``error_rule``, ``n``, ``median_translation_m``,
     ``median_rotation_deg``, ``spearman_translation``, ``spearman_rotation``, (with a threshold)
@@ -199,6 +211,7 @@ def evaluate_predictions(
         r,
         uncertainty,
         is_ood=is_ood,
+        distance=distance,
         numbing_threshold_m=numbing_threshold_m,
         scene_name=scene_name,
         error_rule=rule,

@@ -29,10 +29,10 @@ from typing import Any
 
 import numpy as np
 
-from reloc.datasets.atomic_io import atomic_write_text
 from reloc.evaluation import plots
 from reloc.evaluation.protocol import average_over_scenes
 from reloc.evaluation.tables import scene_order, write_tables
+from reloc.io import atomic_write_text
 
 __all__ = ["write_report", "metrics_json", "slug"]
 

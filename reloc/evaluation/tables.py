@@ -21,8 +21,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from reloc.datasets.atomic_io import atomic_write_text
 from reloc.evaluation.protocol import average_over_scenes
+from reloc.io import atomic_write_text
 
 __all__ = ["format_markdown", "format_csv", "write_tables", "scene_order"]
 

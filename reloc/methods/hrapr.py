@@ -25,10 +25,13 @@ from typing import Any
 import torch
 from torch.nn import functional as F
 
-from reloc.baselines.regressor import PoseRegressor
-from reloc.config import ModelConfig
+from reloc.config import ModelConfig, TrainConfig
+from reloc.methods.base import Prediction, UncertaintyMethod
+from reloc.registry import register_method
+from reloc.regressor import PoseRegressor
+from reloc.runtime import extract_features
 
-__all__ = ["HRAPRRegressor", "FEATURE_SPACES"]
+__all__ = ["HRAPRRegressor", "HRAPRMethod", "FEATURE_SPACES"]
 
 FEATURE_SPACES = ("normalized", "raw")
 
@@ -122,3 +125,49 @@ class HRAPRRegressor(PoseRegressor):
         pose = self.predict_poses(features=self.normalize_features(raw_features))
         sim, count = self.similarity(raw_features, pose)
         return pose, -sim, sim, count
+
+
+@register_method
+class HRAPRMethod(UncertaintyMethod):
+    """HR-APR: the deterministic regressor's pose; uncertainty = -(max cosine similarity of the query's
+    feature to the training frames within ``radius`` metres of the predicted position), 1 (= -(-1), the
+    minimum similarity) when there is none. ``radius`` / ``feature_space``: None on load keeps the
+    checkpoint's."""
+
+    name = "hrapr"
+    model_class = HRAPRRegressor
+
+    def __init__(
+        self, *, radius: float | None = 0.2, feature_space: str | None = "normalized", batch_size: int = 64
+    ) -> None:
+        super().__init__(batch_size=batch_size)
+        if radius is not None and not radius > 0:
+            raise ValueError(f"radius must be > 0 metres, got {radius}")
+        if feature_space is not None and feature_space not in FEATURE_SPACES:
+            raise ValueError(f"unknown feature_space {feature_space!r}; choose one of {list(FEATURE_SPACES)}")
+        self.radius, self.feature_space = radius, feature_space
+
+    def model_config(self, model_cfg: ModelConfig) -> ModelConfig:
+        return model_cfg.replace(dropout=0.0)
+
+    def model_kwargs(self) -> dict[str, Any]:
+        return {"radius": self.radius or 0.2, "feature_space": self.feature_space or "normalized"}
+
+    def _attach(self) -> None:
+        if self.radius is not None:
+            self.model.set_radius(self.radius)
+        if self.feature_space is not None:
+            self.model.feature_space = self.feature_space
+            self.model._update_init_kwargs()
+
+    def _after_fit(
+        self, images: Any, poses: torch.Tensor, raw_features, train_cfg: TrainConfig, progress: bool
+    ) -> None:
+        # the feature bank: the final backbone's features of the training images
+        model = self.model
+        bank = raw_features if raw_features is not None else extract_features(model, images, self.batch_size, progress)
+        model.build_bank(bank, poses)
+
+    def _predict_batch(self, images: Any, raw_features, n_samples: int, generator) -> Prediction:
+        pose, u, sim, count = self.model.predict_with_uncertainty(images, raw_features=raw_features)
+        return Prediction(pose, u, None, {"similarity": sim, "neighbours": count})

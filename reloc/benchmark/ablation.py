@@ -1,0 +1,197 @@
+"""The CVAE ablation: one option of the model or of its training changed at a time, across seeds.
+
+Each variant is data (:class:`Variant`): a benchmark family and per-method overrides of the
+``ModelConfig`` / ``TrainConfig`` / method options, run through the benchmark's own cells
+(:func:`reloc.benchmark.cell.run_cell`) with ``methods=("cvae",)`` (or what the variant lists), so the
+data, features and metrics are exactly the benchmark's. Results per (variant, seed) are written to
+``out/cells/<variant>_s<seed>.json`` and skipped on a rerun (resume), then merged into
+``ablation.json`` and ``ablation.md``.
+
+    python -m reloc.cli ablation --variants "free bits" --seeds 0 1 2 --out outputs/ablation
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from reloc.benchmark.cell import run_cell
+from reloc.benchmark.config import BenchmarkConfig
+from reloc.benchmark.tables import mean_std
+from reloc.io import atomic_write_json, atomic_write_text, check_output_dir
+from reloc.runtime import set_threads
+
+__all__ = ["Variant", "VARIANTS", "GROUPS", "AblationConfig", "select_variants", "variant_config", "main"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """An ablation variant: what changes against the ``cpu`` preset on the benchmark's data."""
+
+    name: str
+    family: str = "corridor"
+    methods: tuple[str, ...] = ("cvae",)
+    model: Mapping[str, Any] = field(default_factory=dict)  # ModelConfig overrides of the CVAE
+    train: Mapping[str, Any] = field(default_factory=dict)  # TrainConfig overrides (+ iterations_factor)
+    method: Mapping[str, Any] = field(default_factory=dict)  # CVAEMethod options
+    benchmark: Mapping[str, Any] = field(default_factory=dict)  # BenchmarkConfig fields (backbone, image_size...)
+
+    @property
+    def slug(self) -> str:
+        return re.sub(r"[^A-Za-z0-9]+", "-", self.name).strip("-").lower()
+
+
+VARIANTS: dict[str, Variant] = {
+    v.name: v
+    for v in (
+        Variant("cpu preset (free bits 2)"),
+        Variant("paper KL warm-up only (free bits 0)", train={"free_bits": 0.0}),
+        Variant("free bits 4", train={"free_bits": 4.0}),
+        Variant("image-conditioned encoder", model={"encoder_uses_image": True}),
+        Variant("latent 4-d", model={"latent_dim": 4}),
+        Variant("Fourier features of z (8, scale 1)", model={"z_fourier_features": 8, "z_fourier_scale": 1.0}),
+        Variant("bounded translation", model={"bounded_translation": True}),
+        Variant("K = 32", train={"mc_samples": 32}),
+        Variant("3x iterations", train={"iterations_factor": 3}),
+        Variant("landmark corridor (unambiguous)", family="corridor_landmarks"),
+        Variant("input-dependent noise", model={"noise_model": "heteroscedastic"}),
+        Variant("discrete latent C = 8", model={"latent_components": 8}),
+        Variant("discrete latent C = 8, free bits 0", model={"latent_components": 8}, train={"free_bits": 0.0}),
+        Variant("K = 100, batch 128", train={"mc_samples": 100, "batch_size": 128}),
+        Variant(
+            "K = 100, batch 128, 3x iterations", train={"mc_samples": 100, "batch_size": 128, "iterations_factor": 3}
+        ),
+        Variant("fine-tuned backbone", model={"freeze_backbone": False}, train={"cache_features": False}),
+        Variant("median over samples (robust score)", method={"aggregate": "median"}),
+    )
+}
+
+GROUPS: dict[str, list[str]] = {
+    "first": list(VARIANTS)[:10],
+    "second": [*list(VARIANTS)[10:], "cpu preset (free bits 2)"],
+    "all": list(VARIANTS),
+}
+
+
+def select_variants(
+    patterns: Sequence[str] | None, group: str = "all", registry: Mapping[str, Variant] = VARIANTS
+) -> list[Variant]:
+    """The variants named by ``patterns`` (exact names or unique substrings); the ``group``'s when empty."""
+    if not patterns:
+        if group not in GROUPS:
+            raise ValueError(f"unknown ablation group {group!r}; choose from {sorted(GROUPS)}")
+        return [registry[n] for n in GROUPS[group] if n in registry]
+    chosen = []
+    for pat in patterns:
+        hits = [n for n in registry if n == pat] or [n for n in registry if pat in n]
+        if len(hits) != 1:
+            raise ValueError(f"variant {pat!r} matches {hits or 'nothing'}; choose from {list(registry)}")
+        chosen.append(registry[hits[0]])
+    return chosen
+
+
+@dataclass(frozen=True)
+class AblationConfig:
+    """``variants``: names (or unique substrings) from :data:`VARIANTS` (empty: ``group``); ``base``: the
+    benchmark configuration the variants change (data sizes, iterations, N = M)."""
+
+    out: str = "outputs/ablation"
+    seeds: tuple[int, ...] = (0, 1, 2)
+    variants: tuple[str, ...] = ()
+    group: str = "all"
+    base: BenchmarkConfig = field(default_factory=lambda: BenchmarkConfig(numbing=False, store_frames=True))
+    resume: bool = True
+    progress: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "seeds", tuple(self.seeds))
+        object.__setattr__(self, "variants", tuple(self.variants))
+        if not self.seeds:
+            raise ValueError("need at least one seed")
+        select_variants(self.variants, self.group)  # validates names
+
+
+def variant_config(base: BenchmarkConfig, variant: Variant, out: Path) -> BenchmarkConfig:
+    """The benchmark configuration of one variant (its own output folder, one family, its methods)."""
+    opts = {**base.method_options, "cvae": {**base.method_options.get("cvae", {}), **variant.method}}
+    return base.replace(
+        out=str(out / "variants" / variant.slug),
+        families=(variant.family,),
+        methods=variant.methods,
+        method_options=opts,
+        model_overrides={"cvae": dict(variant.model)},
+        train_overrides={"cvae": dict(variant.train)},
+        numbing=False,
+        **dict(variant.benchmark),
+    )
+
+
+def _row(name: str, cells: list[dict]) -> str:
+    m = [c["methods"]["cvae"] for c in cells]
+    t = [c["training"]["cvae"] for c in cells]
+
+    def ax(a: str) -> str:
+        return mean_std([x["axes"][a]["auroc_ood_far"] for x in m if a in x["axes"]])
+
+    return (
+        f"| {name} | {mean_std([x['overall'].get('auroc_ood') for x in m])} | {ax('lateral')} | {ax('yaw')} | "
+        f"{ax('light')} | {ax('unseen')} | {mean_std([x['overall'].get('spearman_translation') for x in m])} | "
+        f"{mean_std([x.get('mode_share') for x in m])} | {mean_std([x['median_translation_m'] for x in m])} | "
+        f"{mean_std([y.get('kl') for y in t])} | {mean_std([y.get('z_sensitivity_m') for y in t])} | "
+        f"{sum(bool(y.get('collapsed')) for y in t)}/{len(t)} | {sum(x['n_uncertainty_over_1e3'] for x in m)} | "
+        f"{np.mean([y.get('ms_per_iter', np.nan) for y in t]):.0f} |"
+    )
+
+
+def main(cfg: AblationConfig) -> Path:
+    """Run every (variant, seed) not yet done and write ``ablation.json`` / ``ablation.md``."""
+    out = check_output_dir(cfg.out, "ablation output folder")
+    set_threads()
+    t0 = time.perf_counter()
+    variants = select_variants(cfg.variants, cfg.group)
+    results: dict[str, list[dict]] = {}
+    jobs = [(v, s) for v in variants for s in cfg.seeds]
+    for v, seed in tqdm(jobs, desc="ablation", disable=not cfg.progress):
+        vcfg = variant_config(cfg.base, v, out)
+        path = out / "cells" / f"{v.slug}_s{seed}.json"
+        cell = None
+        if cfg.resume and path.is_file():
+            loaded = json.loads(path.read_text(encoding="utf-8"))
+            cell = loaded if loaded.get("config_digest") == vcfg.cell_digest() else None
+        if cell is None:
+            cell = {k: val for k, val in run_cell(vcfg, v.family, seed).items() if not k.startswith("_")}
+            atomic_write_json(path, cell)
+        results.setdefault(v.name, []).append(cell)
+        logger.info("%s seed %d: AUROC pooled %s", v.name, seed, cell["methods"]["cvae"]["overall"].get("auroc_ood"))
+    wall = time.perf_counter() - t0
+    base = cfg.base
+    lines = [
+        f"seeds {list(cfg.seeds)}, {base.image_size} px, {base.train_frames} training frames, {base.iterations} "
+        f"iterations (unless noted), CVAE N = M = {base.options_for('cvae')['n']}; wall time {wall / 60:.1f} min\n",
+        "| variant | AUROC pooled | AUROC lateral (far) | AUROC yaw (far) | AUROC light (far) | AUROC unseen (far) | "
+        "ρ(u, t-err) | mode share | t-err closest 10 % (m) | KL (nats) | z-sens (m) | collapsed | #u>1e3 | ms / it |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    lines += [_row(name, cells) for name, cells in results.items()]
+    md = "\n".join(lines) + "\n"
+    atomic_write_text(out / "ablation.md", md)
+    atomic_write_json(
+        out / "ablation.json",
+        {
+            "config": {"seeds": list(cfg.seeds), "base": base.to_dict(), "variants": [v.name for v in variants]},
+            "results": results,
+            "wall_seconds": wall,
+        },
+    )
+    return out

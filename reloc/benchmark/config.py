@@ -1,0 +1,195 @@
+"""The benchmark's configuration: scene families, methods and their options, sizes, as data.
+
+``BenchmarkConfig()`` is the full run (4 families x 5 seeds); ``BenchmarkConfig.named("quick")`` one
+family and one seed in minutes (CI). Methods are registry names (:mod:`reloc.registry`): any registered
+method runs with its registered default options, updated by ``method_options[name]``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from reloc.config import get_preset
+from reloc.io import to_jsonable
+from reloc.registry import get_method
+from synth_scenes import OOD_FAMILIES
+
+__all__ = ["FamilySpec", "FAMILY_SPECS", "BenchmarkConfig", "BENCHMARK_PRESETS", "DEFAULT_METHOD_OPTIONS"]
+
+
+@dataclass(frozen=True)
+class FamilySpec:
+    """A benchmark family: a synth_scenes family with parameters; ``ambiguous``: report mode recovery."""
+
+    name: str
+    scene_family: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+    ambiguous: bool = True
+
+
+FAMILY_SPECS: dict[str, FamilySpec] = {
+    s.name: s
+    for s in (
+        FamilySpec("corridor", "corridor", {"landmarks": 0}),
+        FamilySpec("corridor_landmarks", "corridor", {"landmarks": 4}, ambiguous=False),
+        FamilySpec("room", "room", {"landmarks": 0}),
+        FamilySpec("hall", "hall", {"landmarks": 0}),
+    )
+}
+
+DEFAULT_METHOD_OPTIONS: dict[str, dict[str, Any]] = {
+    "cvae": {"n": 32, "m": 32},
+    "bpn": {"passes": 100},
+    "rvl": {"passes": 8, "train_masks": 4},
+    "hrapr": {"radius": 0.3},
+}
+"""The built-in methods' options in the benchmark (beside their registered defaults)."""
+
+
+@dataclass(frozen=True)
+class BenchmarkConfig:
+    """What the benchmark runs. ``methods``: registered names (combinations fit their components too);
+    ``method_options``: per-method constructor options; ``model_overrides`` / ``train_overrides``:
+    per-method ModelConfig / TrainConfig changes on top of the preset (the ablation's variants);
+    ``iterations``: training iterations of every method; ``backbone`` / ``pretrained``: the shared
+    frozen feature extractor; ``numbing``: the fine distance sweeps on the first family and seed;
+    ``store_frames``: per-frame uncertainties in the results; ``resume``: skip cells already written
+    with the same configuration."""
+
+    out: str = "outputs/benchmark"
+    families: tuple[str, ...] = ("corridor", "corridor_landmarks", "room", "hall")
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    methods: tuple[str, ...] = ("cvae", "bpn", "rvl", "hrapr", "cvae+hrapr", "cvae+hrapr-learned")
+    ood_families: tuple[str, ...] = ("lateral", "yaw", "light", "unseen")
+    image_size: int = 64
+    train_frames: int = 500
+    test_frames: int = 60
+    ood_frames: int = 16
+    iterations: int = 800
+    preset: str = "cpu"
+    backbone: str | None = None  # None: the preset's
+    pretrained: bool | None = None  # None: the preset's
+    free_bits: float | None = None  # None: the preset's
+    samples: int = 100
+    method_options: Mapping[str, Mapping[str, Any]] = field(default_factory=lambda: dict(DEFAULT_METHOD_OPTIONS))
+    model_overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    train_overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    mode_tol_m: float = 0.3
+    mode_tol_deg: float = 10.0
+    numbing: bool = True
+    numbing_frames: int = 10
+    numbing_threshold_m: float = 1.0
+    novelty_threshold: float = 0.75
+    store_frames: bool = True
+    resume: bool = True
+    progress: bool = False
+
+    def __post_init__(self) -> None:
+        for key in ("families", "seeds", "methods", "ood_families"):
+            value = getattr(self, key)
+            if isinstance(value, (str, bytes)) or not isinstance(value, (tuple, list)):
+                raise ValueError(f"{key} must be a list, got {value!r}")
+            object.__setattr__(self, key, tuple(value))
+            if not getattr(self, key):
+                raise ValueError(f"need at least one of {key}")
+        unknown = sorted(set(self.families) - set(FAMILY_SPECS))
+        if unknown:
+            raise ValueError(f"unknown benchmark families {unknown}; choose from {sorted(FAMILY_SPECS)}")
+        bad_ood = sorted(set(self.ood_families) - set(OOD_FAMILIES))
+        if bad_ood:
+            raise ValueError(f"unknown OOD families {bad_ood}; choose from {list(OOD_FAMILIES)}")
+        if any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in self.seeds):
+            raise ValueError(f"seeds must be non-negative integers, got {list(self.seeds)}")
+        if len(set(self.seeds)) != len(self.seeds) or len(set(self.methods)) != len(self.methods):
+            raise ValueError("seeds and methods must not repeat")
+        for name in self.methods:
+            get_method(name)  # one line listing the registered names
+        for group in ("method_options", "model_overrides", "train_overrides"):
+            value = getattr(self, group)
+            if not isinstance(value, Mapping):
+                raise ValueError(f"{group} must be a mapping of method name -> options")
+            object.__setattr__(self, group, {str(k): dict(v) for k, v in value.items()})
+        for name, opts in self.method_options.items():
+            if name in self.methods:
+                valid = get_method(name).default_options()
+                bad = sorted(set(opts) - set(valid))
+                if bad:
+                    raise ValueError(f"method_options[{name!r}]: unknown options {bad}; valid: {sorted(valid)}")
+        get_preset(self.preset)
+        for key in (
+            "image_size",
+            "train_frames",
+            "test_frames",
+            "ood_frames",
+            "iterations",
+            "samples",
+            "numbing_frames",
+        ):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{key} must be a positive integer, got {v!r}")
+        if self.image_size < 16:
+            raise ValueError(f"image_size must be >= 16 px, got {self.image_size}")
+        if self.free_bits is not None and not self.free_bits >= 0:
+            raise ValueError(f"free_bits must be >= 0, got {self.free_bits}")
+
+    # -- derived --------------------------------------------------------------------------------
+
+    def options_for(self, method: str) -> dict[str, Any]:
+        """Constructor options of ``method``: its registered defaults updated by ``method_options``."""
+        return {**get_method(method).default_options(), **self.method_options.get(method, {})}
+
+    def fitted_methods(self) -> list[str]:
+        """The methods a cell trains: the listed model methods and every combination's components."""
+        out: list[str] = []
+        for name in self.methods:
+            for part in (*get_method(name).components, name):
+                if part not in out and not get_method(part).components:
+                    out.append(part)
+        return out
+
+    def replace(self, **changes: Any) -> BenchmarkConfig:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return to_jsonable(dataclasses.asdict(self))
+
+    def cell_digest(self) -> str:
+        """Hash of what defines a cell's numbers (not the output folder, seeds or families list)."""
+        d = self.to_dict()
+        for key in ("out", "families", "seeds", "store_frames", "resume", "progress"):
+            d.pop(key, None)
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+    @classmethod
+    def named(cls, name: str, **overrides: Any) -> BenchmarkConfig:
+        """A named configuration of :data:`BENCHMARK_PRESETS` with ``overrides``."""
+        if name not in BENCHMARK_PRESETS:
+            raise ValueError(f"unknown benchmark preset {name!r}; choose from {sorted(BENCHMARK_PRESETS)}")
+        return cls(**{**BENCHMARK_PRESETS[name], **overrides})
+
+    @classmethod
+    def quick(cls, out: str = "outputs/benchmark_quick", **overrides: Any) -> BenchmarkConfig:
+        return cls.named("quick", **{"out": out, **overrides})
+
+
+BENCHMARK_PRESETS: dict[str, dict[str, Any]] = {
+    "full": {},
+    "quick": {
+        "out": "outputs/benchmark_quick",
+        "families": ("corridor",),
+        "seeds": (0,),
+        "train_frames": 400,
+        "test_frames": 40,
+        "ood_frames": 10,
+        "iterations": 400,
+        "samples": 50,
+        "numbing_frames": 6,
+        "method_options": {**DEFAULT_METHOD_OPTIONS, "bpn": {"passes": 30}, "rvl": {"passes": 8, "train_masks": 2}},
+    },
+}

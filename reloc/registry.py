@@ -1,0 +1,76 @@
+"""The one registry of uncertainty methods: ``name -> method class``.
+
+A method class (a subclass of :class:`reloc.methods.base.UncertaintyMethod`) declares its ``name``,
+its constructor options with their defaults (``default_options()``) and the ``model_class`` it trains
+(an ``nn.Module`` whose ``kind`` equals the method name; None for combinations of other methods).
+Checkpoints store that kind and are rebuilt through :func:`model_class` (``reloc.checkpoint``), the
+evaluation stages and the benchmark build any method through :func:`get_method`, so adding a method
+is one file with a ``@register_method`` class::
+
+    from reloc.methods.base import UncertaintyMethod
+    from reloc.registry import register_method
+
+    @register_method
+    class MyMethod(UncertaintyMethod):
+        name = "mine"
+        model_class = MyModel
+        ...
+
+The built-in methods register when :mod:`reloc.methods` is imported (``import reloc`` does it).
+This module imports nothing of the package, so that every other module may use it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["METHODS", "register_method", "unregister_method", "get_method", "model_class", "method_names"]
+
+METHODS: dict[str, type] = {}
+"""Registered method classes by name, in registration order."""
+
+
+def register_method(cls: type | None = None, *, replace: bool = False) -> Any:
+    """Class decorator (``@register_method`` or ``@register_method(replace=True)``): add ``cls`` under
+    ``cls.name``. A second class under the same name is refused unless ``replace``."""
+
+    def add(c: type) -> type:
+        name = getattr(c, "name", None)
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"{c.__name__} needs a non-empty class attribute `name` to be registered")
+        if name in METHODS and METHODS[name] is not c and not replace:
+            raise ValueError(f"a method named {name!r} is already registered ({METHODS[name].__qualname__})")
+        model = getattr(c, "model_class", None)
+        if model is not None and getattr(model, "kind", None) != name:
+            raise ValueError(f"{c.__name__}.model_class.kind must be {name!r}, got {getattr(model, 'kind', None)!r}")
+        METHODS[name] = c
+        return c
+
+    return add if cls is None else add(cls)
+
+
+def unregister_method(name: str) -> None:
+    """Remove a method (tests and plugins that register temporary methods)."""
+    METHODS.pop(name, None)
+
+
+def method_names() -> list[str]:
+    """Registered names, in registration order."""
+    return list(METHODS)
+
+
+def get_method(name: str) -> type:
+    """The method class registered under ``name``; ``ValueError`` listing the known names."""
+    try:
+        return METHODS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown uncertainty method {name!r}; known methods: {', '.join(METHODS)}") from None
+
+
+def model_class(kind: str) -> type:
+    """The ``nn.Module`` class stored under checkpoint kind ``kind``; ``KeyError`` if none is registered."""
+    cls = METHODS.get(kind)
+    model = getattr(cls, "model_class", None)
+    if model is None:
+        raise KeyError(kind)
+    return model

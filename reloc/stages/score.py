@@ -1,0 +1,87 @@
+"""The ``reloc score`` stage: pose samples, point estimates and uncertainties of a dataset's images.
+
+Writes into ``out``: ``predictions.txt`` (the method's point estimate, lines ``image x y z qw qx qy qz``),
+``uncertainty.txt`` (lines ``image value``, higher = less certain; for the CVAE -epistemic score),
+``ground_truth.txt`` (the dataset's poses) and ``samples.npz`` (names, samples when the method has them,
+uncertainty and the method's extras such as the CVAE's ``score``), so that ``reloc evaluate-predictions
+--predictions OUT/predictions.txt --ground-truth OUT/ground_truth.txt --uncertainty OUT/uncertainty.txt``
+evaluates them. Works for any registered method's checkpoint.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from reloc.checkpoint import checkpoint_method_name, read_checkpoint
+from reloc.datasets.pose_files import write_pose_file, write_uncertainty_file
+from reloc.io import atomic_savez, check_output_dir
+from reloc.registry import get_method
+from reloc.runtime import pick_device, set_threads
+from synth_scenes import load_dataset
+
+__all__ = ["ScoreConfig", "main"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ScoreConfig:
+    """Score the dataset ``data`` with the checkpoint ``checkpoint`` into the folder ``out``.
+
+    ``n`` / ``m``: the CVAE score's generated poses and importance samples (ignored by other methods);
+    ``samples``: pose samples per image (CVAE samples, BPN/RVL passes); ``seed``: the generator's seed."""
+
+    checkpoint: str
+    data: str
+    out: str
+    n: int = 100
+    m: int = 100
+    samples: int | None = None
+    seed: int = 0
+    batch_size: int = 16
+    device: str = "auto"
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        for key in ("n", "m", "batch_size"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 100_000:
+                raise ValueError(f"--{key.replace('_', '-')} must be an integer in [1, 100000], got {v!r}")
+        if self.samples is not None and not 1 <= self.samples <= 100_000:
+            raise ValueError(f"--samples must be in [1, 100000], got {self.samples}")
+        if not Path(self.checkpoint).is_file():
+            raise FileNotFoundError(f"checkpoint not found: {self.checkpoint}")
+        check_output_dir(self.out, "score output folder")
+
+
+def main(cfg: ScoreConfig) -> Path:
+    """Score and write the files; returns the output folder."""
+    out = check_output_dir(cfg.out, "score output folder")
+    set_threads()
+    device = pick_device(cfg.device)
+    blob = read_checkpoint(cfg.checkpoint)
+    cls = get_method(checkpoint_method_name(blob))
+    options = {"n": cfg.n, "m": cfg.m} if "n" in cls.default_options() else {}
+    method = cls.load(cfg.checkpoint, map_location=device, blob=blob, batch_size=cfg.batch_size, **options)
+    ds = load_dataset(cfg.data)
+    names = [str(x) for x in ds.meta["name"]]
+    gen = torch.Generator(device=device).manual_seed(cfg.seed)
+    pred = method.predict(ds.images, n_samples=cfg.samples or cfg.n, generator=gen, progress=cfg.progress)
+    uncertainty = pred.uncertainty.double().numpy()
+    out.mkdir(parents=True, exist_ok=True)
+    write_pose_file(out / "predictions.txt", names, pred.point.double().numpy())
+    write_pose_file(out / "ground_truth.txt", names, np.asarray(ds.world_from_cam, dtype=np.float64))
+    write_uncertainty_file(out / "uncertainty.txt", names, uncertainty)
+    arrays = {"names": np.array(names), "uncertainty": uncertainty, **{k: v.numpy() for k, v in pred.extras.items()}}
+    if pred.samples is not None:
+        arrays["samples"] = pred.samples.numpy()
+    if "score" in pred.extras:
+        arrays["epistemic_score"] = pred.extras["score"].numpy()
+    atomic_savez(out / "samples.npz", **arrays)
+    logger.info("scored %d images with %s -> %s", len(names), method.name, out)
+    return out

@@ -1,0 +1,10 @@
+"""The package version, read from the installed distribution's metadata (one source: pyproject.toml)."""
+
+from importlib.metadata import PackageNotFoundError, version
+
+__all__ = ["__version__"]
+
+try:
+    __version__ = version("cvae-reloc")
+except PackageNotFoundError:  # running from a source tree that was never installed
+    __version__ = "0+unknown"
