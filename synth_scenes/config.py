@@ -10,6 +10,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from .families import FAMILIES
+from .lighting import LIGHTING_PRESETS
+
 __all__ = ["SceneConfig", "SCENE_PRESETS", "canonical_json"]
 
 
@@ -50,9 +53,6 @@ class SceneConfig:
     lighting: str = "default"
 
     def __post_init__(self) -> None:
-        from .lighting import LIGHTING_PRESETS  # noqa: PLC0415
-        from .registry import FAMILIES  # noqa: PLC0415 - registry imports the families
-
         if self.family not in FAMILIES:
             raise ValueError(f"unknown scene family {self.family!r}; choose from {sorted(FAMILIES)}")
         if not isinstance(self.params, Mapping):
@@ -73,8 +73,6 @@ class SceneConfig:
 
     def resolved_params(self) -> dict[str, Any]:
         """All family parameters, defaults filled in (JSON types)."""
-        from .registry import FAMILIES  # noqa: PLC0415
-
         return FAMILIES[self.family].Params.from_dict(self.params).to_dict()
 
     def to_dict(self) -> dict[str, Any]:
@@ -124,4 +122,4 @@ SCENE_PRESETS: dict[str, dict[str, Any]] = {
     "hall": {"family": "hall"},
     "hall-landmarks": {"family": "hall", "params": {"landmarks": 6}},
 }
-"""Named scene configs (as dicts, built lazily to avoid import cycles)."""
+"""Named scene configs (as dicts; :meth:`SceneConfig.preset` builds and validates them)."""

@@ -20,7 +20,8 @@ import numpy as np
 
 from . import meshes as M
 from .params import SceneParams, param
-from .scene import PathPoints, Scene
+from .scene import Scene
+from .trajectory import PathPoints
 
 __all__ = ["HallParams", "Hall"]
 

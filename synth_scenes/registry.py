@@ -1,25 +1,23 @@
-"""The scene-family registry and :func:`make_scene`."""
+"""The scene-family registry (:data:`FAMILIES`) and :func:`make_scene`.
+
+Import order (acyclic): ``families`` (the classes) ← ``config`` (validates against them) ←
+``registry`` (builds a scene from a config).
+"""
 
 from __future__ import annotations
 
 from typing import Any
 
-from .corridor import Corridor
-from .hall import Hall
-from .room import Room
+from .config import SceneConfig
+from .families import FAMILIES
 from .scene import Scene
 
 __all__ = ["FAMILIES", "make_scene"]
-
-FAMILIES: dict[str, type[Scene]] = {"corridor": Corridor, "room": Room, "hall": Hall}
-"""Scene family name → class."""
 
 
 def make_scene(config: Any, seed: int | None = None, lighting: str | None = None, **params: Any) -> Scene:
     """Build a scene from a :class:`~synth_scenes.config.SceneConfig` (or its dict), or from
     ``make_scene(family, seed=0, lighting="default", **params)``."""
-    from .config import SceneConfig  # noqa: PLC0415 - config validates against FAMILIES
-
     if isinstance(config, SceneConfig):
         if seed is not None or lighting is not None or params:
             raise ValueError("make_scene(SceneConfig) takes no extra seed/lighting/params")

@@ -18,7 +18,8 @@ import numpy as np
 from . import meshes as M
 from .geometry import rot_y
 from .params import SceneParams, param
-from .scene import PathPoints, Scene
+from .scene import Scene
+from .trajectory import PathPoints
 
 __all__ = ["RoomParams", "Room"]
 

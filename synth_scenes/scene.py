@@ -16,6 +16,9 @@ writes only what differs:
 * ``_unseen_path(level, n, rng)`` — poses beyond the mapped extent; plus class attributes
   ``closed_path``, ``lights_from_below``, ``light_gain`` and ``default_levels`` overrides.
 
+OOD families (what a level means, the in-distribution level, distances) are data in
+:mod:`synth_scenes.ood`; this class only turns them into poses of its scene.
+
 Frames: world y up; poses are ``world_from_cam`` with OpenGL camera axes (see ``geometry``).
 """
 
@@ -24,32 +27,30 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import trimesh
 
 from . import meshes as M
-from .config import SceneConfig
-from .lighting import LIGHTING_PRESETS, LightingPreset, check_light_scale
+from .lighting import LIGHTING_PRESETS, LightingPreset
+from .ood import get_ood_family
 from .params import SceneParams
+from .trajectory import PathPoints
 
-__all__ = ["Scene", "PathPoints", "Box", "OOD_FAMILIES"]
+if TYPE_CHECKING:  # config.py imports the families, which import this module: annotations only
+    from .config import SceneConfig
+
+__all__ = ["Scene", "PathPoints", "Box", "FreeSpaceError"]
 
 logger = logging.getLogger(__name__)
 
-OOD_FAMILIES = ("lateral", "height", "yaw", "pitch", "light", "unseen")
-"""OOD pose/appearance families: offsets in metres (lateral, height, unseen), radians (yaw,
-pitch) or a light scale in (0, 1] (light)."""
+_FREE_SAMPLE_BATCH = 256  # candidate positions per rejection-sampling round
+_FREE_SAMPLE_MAX_DRAWS = 200_000  # give up after this many candidates without filling the request
 
-_BASE_LEVELS: dict[str, tuple[float, ...]] = {
-    "lateral": (0.0, 0.25, 0.5, 0.75, 1.0),
-    "height": (0.0, 0.2, 0.4, 0.6, 0.8),
-    "yaw": (0.0, 0.1, 0.2, 0.4, 0.8),
-    "pitch": (0.0, 0.1, 0.2, 0.3, 0.5),
-    "light": (1.0, 0.7, 0.5, 0.3, 0.15),
-    "unseen": (0.0, 1.0, 2.0, 4.0, 8.0),
-}
+
+class FreeSpaceError(RuntimeError):
+    """No (or too little) free space to place cameras: the scene parameters are inconsistent."""
 
 
 @dataclass(frozen=True)
@@ -66,35 +67,6 @@ class Box:
             raise ValueError(f"Box needs 3-D corners with hi >= lo, got lo={self.lo}, hi={self.hi}")
         object.__setattr__(self, "lo", lo)
         object.__setattr__(self, "hi", hi)
-
-
-@dataclass(frozen=True)
-class PathPoints:
-    """Nominal camera states along a path: ``position`` (n, 3), ``yaw`` (n,), ``pitch`` (n,),
-    and ``lateral`` (n, 3): the horizontal unit vector used for sideways jitter/offsets."""
-
-    position: np.ndarray
-    yaw: np.ndarray
-    pitch: np.ndarray
-    lateral: np.ndarray
-
-    def poses(self, roll: np.ndarray | None = None) -> np.ndarray:
-        """``world_from_cam`` (n, 4, 4) with ``R = Ry(yaw) Rx(pitch) Rz(roll)``."""
-        n = len(self.yaw)
-        roll = np.zeros(n) if roll is None else roll
-        cy, sy = np.cos(self.yaw), np.sin(self.yaw)
-        cp, sp = np.cos(self.pitch), np.sin(self.pitch)
-        cr, sr = np.cos(roll), np.sin(roll)
-        Ry = np.zeros((n, 3, 3))
-        Ry[:, 0, 0], Ry[:, 0, 2], Ry[:, 1, 1], Ry[:, 2, 0], Ry[:, 2, 2] = cy, sy, 1.0, -sy, cy
-        Rx = np.zeros((n, 3, 3))
-        Rx[:, 0, 0], Rx[:, 1, 1], Rx[:, 1, 2], Rx[:, 2, 1], Rx[:, 2, 2] = 1.0, cp, -sp, sp, cp
-        Rz = np.zeros((n, 3, 3))
-        Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = cr, -sr, sr, cr, 1.0
-        T = np.tile(np.eye(4), (n, 1, 1))
-        T[:, :3, :3] = Ry @ Rx @ Rz
-        T[:, :3, 3] = self.position
-        return T
 
 
 class Scene:
@@ -115,8 +87,8 @@ class Scene:
     symmetry_description: ClassVar[str] = ""
 
     def __init__(self, config: SceneConfig):
-        if not isinstance(config, SceneConfig):
-            raise ValueError(f"Scene needs a SceneConfig, got {type(config).__name__}")
+        if not all(hasattr(config, a) for a in ("family", "params", "seed", "lighting", "to_dict")):
+            raise ValueError(f"Scene needs a SceneConfig (build scenes with make_scene), got {type(config).__name__}")
         if config.family != self.family:
             raise ValueError(f"{type(self).__name__} is family {self.family!r}, config says {config.family!r}")
         self.config = config
@@ -296,50 +268,38 @@ class Scene:
         return self._reference
 
     def default_levels(self, ood_family: str) -> tuple[float, ...]:
-        """Sensible graded levels for an OOD family (first level = in-distribution)."""
-        _check_ood_family(ood_family)
-        return tuple(self.DEFAULT_LEVELS.get(ood_family, _BASE_LEVELS[ood_family]))
+        """Graded levels of an OOD family for this scene (first level = in-distribution): the
+        family's :attr:`~synth_scenes.ood.OODFamily.default_levels` unless the scene overrides them."""
+        family = get_ood_family(ood_family)
+        return tuple(self.DEFAULT_LEVELS.get(family.name, family.default_levels))
 
     def ood_light_scale(self, ood_family: str, level: float) -> float:
         """Render-time light scale for an OOD condition: the level for ``light``, else 1."""
-        _check_ood_family(ood_family)
-        return check_light_scale(level) if ood_family == "light" else 1.0
+        return get_ood_family(ood_family).light_scale(level)
 
     def ood_poses(self, ood_family: str, level: float, n: int, rng: np.random.Generator) -> np.ndarray:
         """OOD poses (n, 4, 4) at ``level`` of ``ood_family``, always in free space.
 
-        lateral/height: offset (m) with a random sign along the path's lateral axis / the
-        vertical; yaw/pitch: rotation offset (rad) with a random sign; light: in-distribution
-        poses (use :meth:`ood_light_scale` for the render-time scale); unseen: poses beyond the
-        mapped extent by ``level`` metres. Level 0 (light: 1) equals the test distribution.
+        Offset families (lateral, height, yaw, pitch): test-path points offset by ``level`` with a
+        random sign (:meth:`synth_scenes.ood.OODFamily.apply`); light: in-distribution poses (use
+        :meth:`ood_light_scale` for the render-time scale); unseen: poses beyond the mapped extent
+        by ``level`` metres. The in-distribution level (0; light: 1) equals the test distribution.
         """
-        _check_ood_family(ood_family)
+        family = get_ood_family(ood_family)
         n = _check_n(n)
         rng = _check_rng(rng)
-        level = float(level)
-        if ood_family == "light":
-            check_light_scale(level)
+        level = family.check_level(level)
+        if family.kind == "light":
             return self.test_poses(n, rng)
-        if not math.isfinite(level) or level < 0:
-            raise ValueError(f"{ood_family} level must be a finite number >= 0, got {level}")
-        cap = self.max_level(ood_family)
+        cap = self.max_level(family.name)
         if cap is not None and level > cap + 1e-9:
-            raise ValueError(f"{ood_family} level {level} exceeds this {self.family} scene's maximum {cap:.3g}")
-        if ood_family == "unseen":
+            raise ValueError(f"{family.name} level {level} exceeds this {self.family} scene's maximum {cap:.3g}")
+        if family.kind == "region":
             pts = self._unseen_path(level, n, rng)
         else:
             pts = self._path(np.sort(rng.uniform(0.0, 1.0, n)))
             sign = rng.choice([-1.0, 1.0], size=n)
-            pos, yaw, pitch = pts.position.copy(), pts.yaw.copy(), pts.pitch.copy()
-            if ood_family == "lateral":
-                pos += pts.lateral * (sign * level)[:, None]
-            elif ood_family == "height":
-                pos[:, 1] += sign * level
-            elif ood_family == "yaw":
-                yaw += sign * level
-            elif ood_family == "pitch":
-                pitch += sign * level
-            pts = PathPoints(pos, yaw, pitch, pts.lateral)
+            pts = family.apply(pts, sign * level)
         return self._clamp_poses(self._jittered(pts, rng))
 
     def _clamp_poses(self, poses: np.ndarray) -> np.ndarray:
@@ -350,9 +310,38 @@ class Scene:
         return out
 
     # ------------------------------------------------------------------ free space
-    def _free_box(self) -> tuple[np.ndarray, np.ndarray]:
+    def free_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo (3,), hi (3,)): the interior box shrunk by ``clearance`` (obstacles not removed;
+        see :meth:`free_space_contains`)."""
         c = self.params.clearance
         return np.array(self._interior.lo) + c, np.array(self._interior.hi) - c
+
+    _free_box = free_box  # the old private name, kept until every caller uses free_box()
+
+    def sample_free_positions(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` camera centres (n, 3) drawn uniformly from free space (rejection sampling in
+        :meth:`free_box`); :class:`FreeSpaceError` if free space is too small to find them."""
+        n = _check_n(n)
+        rng = _check_rng(rng)
+        lo, hi = self.free_box()
+        if np.any(hi <= lo):
+            raise FreeSpaceError(
+                f"{self.family} scene has no free space: clearance {self.params.clearance} m too large"
+            )
+        found: list[np.ndarray] = []
+        have = draws = 0
+        while have < n:
+            if draws >= _FREE_SAMPLE_MAX_DRAWS:
+                raise FreeSpaceError(
+                    f"found only {have} of {n} free positions in {draws} uniform draws in the {self.family} "
+                    "scene's free box: obstacles fill almost all of it (lower clearance or the obstacle sizes)"
+                )
+            cand = rng.uniform(lo, hi, size=(_FREE_SAMPLE_BATCH, 3))
+            draws += _FREE_SAMPLE_BATCH
+            ok = cand[self.free_space_contains(cand)]
+            found.append(ok[: n - have])
+            have += len(found[-1])
+        return np.concatenate(found)
 
     def free_space_contains(self, position) -> bool | np.ndarray:
         """Whether camera centre(s) ``position`` (3,) or (N, 3) keep ``clearance`` from all
@@ -360,7 +349,7 @@ class Scene:
         p = np.asarray(position, dtype=float)
         single = p.ndim == 1
         p = p.reshape(-1, 3)
-        lo, hi = self._free_box()
+        lo, hi = self.free_box()
         inside = np.all((p >= lo) & (p <= hi), axis=1)
         if len(self._obs_lo):
             c = self.params.clearance
@@ -376,7 +365,7 @@ class Scene:
         p = np.asarray(position, dtype=float).reshape(3).copy()
         if not np.all(np.isfinite(p)):
             raise ValueError(f"position must be finite, got {position!r}")
-        lo, hi = self._free_box()
+        lo, hi = self.free_box()
         eps = 1e-6
         p = np.clip(p, lo + eps, hi - eps)
         c = self.params.clearance + 1e-4
@@ -444,8 +433,3 @@ def _check_rng(rng) -> np.random.Generator:
     if not isinstance(rng, np.random.Generator):
         raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     return rng
-
-
-def _check_ood_family(name: str) -> None:
-    if name not in OOD_FAMILIES:
-        raise ValueError(f"unknown OOD family {name!r}; choose from {list(OOD_FAMILIES)}")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from synth_scenes import FAMILIES, Scene, distance_to_trajectory, make_scene
-from synth_scenes.scene import OOD_FAMILIES
+from synth_scenes.ood import OOD_FAMILIES
 
 FAMS = sorted(FAMILIES)
 
