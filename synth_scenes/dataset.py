@@ -4,7 +4,8 @@ A dataset directory holds ``images/000000.png`` ..., ``poses.txt`` (see ``posefi
 names are paths relative to the dataset directory, the same strings as ``meta["name"]``),
 optionally ``depth/000000.png`` (16-bit, millimetres, 0 = no hit), and ``manifest.json``,
 written last: a directory without a complete manifest is not a dataset. The format is
-documented in ``docs/synth_scenes.md``.
+documented in ``docs/synth_scenes.md``. Datasets are untrusted input: every name is resolved
+inside the dataset directory (see ``safe_io``) and the manifest's shape is checked.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 import cv2
@@ -20,6 +21,7 @@ import numpy as np
 
 from .config import SceneConfig
 from .posefile import read_pose_file
+from .safe_io import read_text, resolve_inside
 
 __all__ = [
     "FORMAT_NAME",
@@ -98,8 +100,47 @@ def read_png_depth(path: Path) -> np.ndarray:
     return d.astype(np.float32) * np.float32(DEPTH_SCALE_M)
 
 
+def _frame_error(path: Path, i: int, what: str) -> ValueError:
+    return ValueError(f"{path}: frame {i}: {what}")
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _check_matrix(v: Any, shape: tuple[int, int]) -> bool:
+    return (
+        isinstance(v, list)
+        and len(v) == shape[0]
+        and all(isinstance(r, list) and len(r) == shape[1] and all(_is_number(x) for x in r) for r in v)
+    )
+
+
+def _check_frames(path: Path, frames: list) -> None:
+    for i, f in enumerate(frames):
+        if not isinstance(f, dict):
+            raise _frame_error(path, i, f"record must be an object, got {type(f).__name__}")
+        missing = [k for k in (*META_KEYS, "world_from_cam") if k not in f]
+        if missing:
+            raise _frame_error(path, i, f"missing keys {missing}")
+        for k in ("name", "split", "ood_family"):
+            if not isinstance(f[k], str):
+                raise _frame_error(path, i, f"{k} must be a string, got {f[k]!r}")
+        for k, _ in _META_DTYPES.items():
+            if not _is_number(f[k]):
+                raise _frame_error(path, i, f"{k} must be a number, got {f[k]!r}")
+        if not _check_matrix(f["world_from_cam"], (4, 4)):
+            raise _frame_error(path, i, "world_from_cam must be a 4x4 list of numbers")
+
+
 def read_manifest(root: str | os.PathLike) -> dict[str, Any]:
-    """Parse and validate ``root/manifest.json`` (format, version, completeness)."""
+    """Parse and validate ``root/manifest.json``: UTF-8 JSON object of this format and version,
+    complete, with well-formed frame records. ``ValueError`` names the file (and the line or
+    frame) for anything else; ``FileNotFoundError`` for a missing directory."""
     root = Path(root)
     if not root.exists():
         raise FileNotFoundError(f"dataset directory not found: {root}")
@@ -108,11 +149,14 @@ def read_manifest(root: str | os.PathLike) -> dict[str, Any]:
     path = root / MANIFEST
     if not path.is_file():
         raise ValueError(f"{root} is not a synth_scenes dataset: no {MANIFEST} (incomplete or interrupted write?)")
+    text = read_text(path)
     try:
-        manifest = json.loads(path.read_text())
+        manifest = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: invalid JSON ({exc})") from None
-    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT_NAME:
+        raise ValueError(f"{path}:{exc.lineno}: invalid JSON ({exc.msg} at column {exc.colno})") from None
+    if not isinstance(manifest, dict):
+        raise ValueError(f"{path}: not a {FORMAT_NAME} manifest (a JSON {_json_type(manifest)}, not an object)")
+    if manifest.get("format") != FORMAT_NAME:
         raise ValueError(f"{path}: not a {FORMAT_NAME} manifest (format={manifest.get('format')!r})")
     if manifest.get("version") != FORMAT_VERSION:
         raise ValueError(
@@ -121,41 +165,59 @@ def read_manifest(root: str | os.PathLike) -> dict[str, Any]:
     if manifest.get("complete") is not True:
         raise ValueError(f"{path}: dataset is incomplete (no completion marker)")
     frames = manifest.get("frames")
-    if not isinstance(frames, list) or len(frames) != manifest.get("num_frames"):
+    n = manifest.get("num_frames")
+    if not isinstance(frames, list) or not _is_int(n) or len(frames) != n:
         raise ValueError(
-            f"{path}: incomplete dataset: {manifest.get('num_frames')} frames declared, "
+            f"{path}: incomplete dataset: {n} frames declared, "
             f"{len(frames) if isinstance(frames, list) else 'no'} records"
         )
+    for key in ("width", "height"):
+        if not _is_int(manifest.get(key)) or manifest[key] < 1:
+            raise ValueError(f"{path}: {key} must be a positive integer, got {manifest.get(key)!r}")
+    if not _check_matrix(manifest.get("intrinsics"), (3, 3)):
+        raise ValueError(f"{path}: intrinsics must be a 3x3 list of numbers")
+    if not isinstance(manifest.get("scene"), dict):
+        raise ValueError(f"{path}: scene must be an object (a SceneConfig), got {manifest.get('scene')!r}")
+    if not isinstance(manifest.get("depth", False), bool):
+        raise ValueError(f"{path}: depth must be true or false, got {manifest.get('depth')!r}")
+    _check_frames(path, frames)
     return manifest
+
+
+def _json_type(v: Any) -> str:
+    return {list: "array", str: "string", bool: "boolean", type(None): "null"}.get(type(v), "number")
 
 
 def load_dataset(root: str | os.PathLike, load_images: bool = True) -> SynthDataset:
     """Load a dataset written by :func:`synth_scenes.generate_dataset`.
 
     Raises ``FileNotFoundError`` for a missing directory and ``ValueError`` for a missing or
-    invalid manifest, wrong format version, an incomplete dataset, or a missing image.
-    With ``load_images=False`` only poses, intrinsics and metadata are read (image files are
-    still checked to exist).
+    invalid manifest, wrong format version, an incomplete dataset, a missing image, or an image
+    name (manifest or ``poses.txt``) that is absolute, contains ``..`` or resolves outside
+    ``root`` (:class:`~synth_scenes.safe_io.UnsafePathError`). With ``load_images=False`` only
+    poses, intrinsics and metadata are read (image files are still checked to exist).
     """
     root = Path(root)
     manifest = read_manifest(root)
+    mpath = root / MANIFEST
     frames = manifest["frames"]
     n = len(frames)
+    paths = [resolve_inside(root, f["name"], source=f"{mpath}: frame {i}") for i, f in enumerate(frames)]
     try:
-        poses = np.array([f["world_from_cam"] for f in frames], dtype=np.float64).reshape(n, 4, 4)
-        meta = {k: np.array([f[k] for f in frames], dtype=_META_DTYPES.get(k, object)) for k in META_KEYS}
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"{root / MANIFEST}: malformed frame records ({exc!r})") from None
+        scene_config = SceneConfig.from_dict(manifest["scene"])
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{mpath}: invalid scene ({exc})") from None
+    poses = np.array([f["world_from_cam"] for f in frames], dtype=np.float64).reshape(n, 4, 4)
+    meta = {k: np.array([f[k] for f in frames], dtype=_META_DTYPES.get(k, object)) for k in META_KEYS}
     for k in ("name", "split", "ood_family"):
         meta[k] = meta[k].astype(str)
-    names, file_poses = read_pose_file(root / POSES) if (root / POSES).is_file() else (None, None)
-    if names is None:
+    if not (root / POSES).is_file():
         raise ValueError(f"{root} is incomplete: no {POSES}")
+    names, file_poses = read_pose_file(root / POSES, root=root)
     if names != list(meta["name"]):
         raise ValueError(f"{root}: {POSES} image names do not match the manifest frames")
     if not np.allclose(file_poses, poses, atol=1e-6):
         raise ValueError(f"{root}: {POSES} disagrees with the manifest poses")
-    paths = [root / nm for nm in meta["name"]]
     for p in paths:
         if not p.is_file():
             raise ValueError(f"{root} is incomplete: missing image {p.relative_to(root)}")
@@ -171,7 +233,7 @@ def load_dataset(root: str | os.PathLike, load_images: bool = True) -> SynthData
         if manifest.get("depth"):
             depth = np.empty((n, H, W), np.float32)
             for i, nm in enumerate(meta["name"]):
-                dp = root / DEPTH_DIR / Path(nm).name
+                dp = resolve_inside(root, f"{DEPTH_DIR}/{PurePosixPath(nm).name}", source=f"{mpath}: frame {i} depth")
                 d = read_png_depth(dp)
                 if d.shape != (H, W):
                     raise ValueError(f"{dp}: depth shape {d.shape} != {(H, W)}")
@@ -182,7 +244,7 @@ def load_dataset(root: str | os.PathLike, load_images: bool = True) -> SynthData
         world_from_cam=poses,
         intrinsics=np.array(manifest["intrinsics"], dtype=np.float64).reshape(3, 3),
         meta=meta,
-        scene_config=SceneConfig.from_dict(manifest["scene"]),
+        scene_config=scene_config,
         manifest=manifest,
         depth=depth,
         image_paths=paths,
