@@ -17,12 +17,22 @@ from .geometry import (
 )
 from .gl import RenderingUnavailable  # first: sets PYOPENGL_PLATFORM=egl if unset
 from .lighting import LIGHTING_PRESETS
+from .ood import OOD_FAMILIES, OODFamily, axis_distance, get_ood_family, ood_labels
 from .posefile import read_pose_file, write_pose_file
 from .registry import FAMILIES, make_scene
 from .render import Renderer, get_renderer
-from .scene import Scene
+from .safe_io import UnsafePathError, resolve_inside
+from .scene import FreeSpaceError, Scene
 
 __all__ = [
+    "OODFamily",
+    "OOD_FAMILIES",
+    "get_ood_family",
+    "ood_labels",
+    "axis_distance",
+    "FreeSpaceError",
+    "UnsafePathError",
+    "resolve_inside",
     "FAMILIES",
     "SceneConfig",
     "make_scene",

@@ -1,14 +1,21 @@
-"""Dataset generation: ``GenerateConfig`` → poses → rendered frames → an atomic dataset directory.
+"""Dataset generation: ``GenerateConfig`` → planned poses → rendered frames → a dataset directory.
 
-Writing is atomic: everything goes to ``DIR.tmp-<pid>`` and the manifest (the completion
-marker) is written last, then the directory is renamed to ``DIR``. On any exception,
-KeyboardInterrupt included, the temporary directory is removed. Rerunning with the same
-arguments when ``DIR`` holds a dataset with the same config hash skips the work; different
-arguments raise ``ValueError`` unless ``overwrite``.
+Reliability (see ``partial.py`` and ``shards.py``):
 
-With ``workers > 1`` frames are split into contiguous chunks rendered by 'spawn'
-worker processes, each with its own lazily created renderer; output is identical to
-``workers = 1``.
+* Every output path is checked before any work (an output that is a file, an unwritable parent,
+  a directory holding something else); frame counts are bounded (:data:`MAX_FRAMES`).
+* Frames are written one by one, atomically, into ``DIR.partial`` under a lock; ``poses.txt`` and
+  the manifest (the completion marker) last; then the directory is renamed to ``DIR``.
+* An interrupted run (exception, Ctrl-C, SIGTERM, SIGKILL) leaves ``DIR.partial``; rerunning with the
+  same config hash resumes it, rendering only the missing frames: the result is byte-identical to an
+  uninterrupted run. SIGTERM is handled like SIGINT (:class:`Terminated`, a ``KeyboardInterrupt``).
+* Rerunning when ``DIR`` holds a dataset with the same config hash skips the work; different
+  arguments raise ``ValueError`` unless ``overwrite``.
+* ``workers > 1`` (local processes) or ``executor="ray"`` render shards (frame ranges) in parallel;
+  each shard is written atomically and merged; the dataset is byte-identical to ``workers = 1``.
+
+Random streams are derived from ``seed`` and *names* (split, OOD family, level value), never from a
+position in a list, so adding a family or a level leaves every other set unchanged.
 """
 
 from __future__ import annotations
@@ -17,21 +24,20 @@ import hashlib
 import json
 import logging
 import math
-import multiprocessing as mp
 import os
-import shutil
-from collections.abc import Mapping
+import signal
+import threading
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 from tqdm.auto import tqdm
 
 from .config import SceneConfig, canonical_json
 from .dataset import (
-    DEPTH_DIR,
     DEPTH_SCALE_M,
     FORMAT_NAME,
     FORMAT_VERSION,
@@ -41,30 +47,68 @@ from .dataset import (
     read_manifest,
 )
 from .distance import distance_to_trajectory
+from .frames import FrameJob, frame_complete, frame_name, render_frames
 from .geometry import intrinsics_from_fov
+from .ood import OOD_FAMILIES, axis_distance, get_ood_family, name_code
+from .partial import PartialDir, check_output_path
 from .posefile import write_pose_file
-from .scene import OOD_FAMILIES, Scene
+from .registry import make_scene
+from .safe_io import atomic_write_text
+from .scene import Scene
+from .shards import EXECUTORS, ShardReport, ShardTask, check_executor, run_shards, shard_ranges
 
-__all__ = ["GenerateConfig", "generate_dataset", "GENERATE_PRESETS", "SPLITS", "plan_frames", "FramePlan"]
+__all__ = [
+    "GenerateConfig",
+    "generate_dataset",
+    "GENERATE_PRESETS",
+    "SPLITS",
+    "plan_frames",
+    "FramePlan",
+    "Terminated",
+    "MAX_FRAMES",
+    "MAX_LEVELS",
+    "GENERATOR_VERSION",
+]
 
 logger = logging.getLogger(__name__)
 
 SPLITS = ("train", "test", "ood")
-GENERATOR_VERSION = 1
-"""Bumped when scene geometry or rendering changes, so old datasets do not count as up to date."""
-_CHUNK = 16  # frames per worker task (contiguous)
+GENERATOR_VERSION = 2
+"""Bumped when scene geometry, sampling or rendering changes, so old datasets do not count as up to
+date. 2: name-derived seeds per OOD family and level, the new renderer."""
+MAX_FRAMES = 100_000
+"""Most frames of one dataset (``frames`` × number of levels for ``ood``)."""
+MAX_LEVELS = 100
+MAX_WORKERS = 256
+_CHUNK = 16  # frames per shard when the number of shards is left to the executor
+_EXECUTION_FIELDS = ("workers", "out", "overwrite", "progress", "shards", "executor", "address", "retries")
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM received during generation (handled like Ctrl-C: the partial directory is kept)."""
+
+
+def _positive_int(name: str, value: Any, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 1 <= int(value) <= high:
+        raise ValueError(f"{name} must be an integer in [1, {high}], got {value!r}")
+    return int(value)
 
 
 @dataclass(frozen=True)
 class GenerateConfig:
-    """What to generate.
+    """What to generate, and how.
 
     ``family``/``params``/``scene_seed``/``lighting`` define the scene (``scene_seed=None``:
     ``seed``); ``split`` is ``train`` (mapped trajectory), ``test`` (same path, new samples)
-    or ``ood`` (``ood`` family at ``levels``, default: the family's levels; ``frames`` is
-    then per level). ``size`` is an int (square) or (width, height); ``yfov`` in degrees.
-    ``seed`` drives the pose sampling (train/test/ood streams differ). ``workers``, ``out``,
-    ``overwrite`` and ``progress`` do not change the result (not part of the config hash).
+    or ``ood`` (``ood`` family at ``levels``, default: the scene's levels for the family; ``frames``
+    is then per level). ``size`` is an int (square) or (width, height); ``yfov`` in degrees.
+    ``seed`` drives the pose sampling (train/test/ood streams differ).
+
+    Execution fields (not part of the config hash, so they never change the result): ``workers``
+    (local render processes, or CPUs of a Ray instance started here), ``executor`` (``"local"`` |
+    ``"ray"``), ``shards`` (frame ranges handed to parallel workers; ``None``: ranges of 16 frames),
+    ``address`` (Ray cluster: ``"auto"`` or ``"HOST:PORT"``; ``None`` starts a local Ray), ``retries``
+    (per failed shard), ``out``, ``overwrite``, ``progress``.
     """
 
     family: str = "corridor"
@@ -83,6 +127,10 @@ class GenerateConfig:
     out: str | os.PathLike = "outputs/dataset"
     overwrite: bool = False
     progress: bool = True
+    shards: int | None = None
+    executor: str = "local"
+    address: str | None = None
+    retries: int = 2
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, Mapping):
@@ -91,29 +139,60 @@ class GenerateConfig:
         if self.split not in SPLITS:
             raise ValueError(f"split must be one of {SPLITS}, got {self.split!r}")
         if self.split == "ood":
-            if self.ood not in OOD_FAMILIES:
-                raise ValueError(f"split 'ood' needs ood in {list(OOD_FAMILIES)}, got {self.ood!r}")
+            if not isinstance(self.ood, str):
+                raise ValueError(f"split 'ood' needs ood, one of {list(OOD_FAMILIES)}, got {self.ood!r}")
+            try:
+                family = get_ood_family(self.ood)
+            except ValueError:
+                raise ValueError(f"split 'ood' needs ood, one of {list(OOD_FAMILIES)}, got {self.ood!r}") from None
         elif self.ood is not None or self.levels is not None:
             raise ValueError(f"ood/levels only apply to split 'ood' (split is {self.split!r})")
         if self.levels is not None:
-            levels = tuple(float(v) for v in self.levels)
-            if not levels or not all(math.isfinite(v) for v in levels):
-                raise ValueError(f"levels must be a non-empty list of finite numbers, got {self.levels!r}")
+            if isinstance(self.levels, (str, bytes)) or not hasattr(self.levels, "__iter__"):
+                raise ValueError(f"levels must be a non-empty list of numbers, got {self.levels!r}")
+            levels = tuple(self.levels)
+            if not 1 <= len(levels) <= MAX_LEVELS:
+                raise ValueError(f"levels must be a non-empty list of at most {MAX_LEVELS} numbers, got {len(levels)}")
+            levels = tuple(family.check_level(v) for v in levels)
+            if len(set(levels)) != len(levels):
+                raise ValueError(f"levels must be distinct, got {list(levels)}")
             object.__setattr__(self, "levels", levels)
-        if isinstance(self.frames, bool) or int(self.frames) != self.frames or int(self.frames) < 1:
-            raise ValueError(f"frames must be a positive integer, got {self.frames!r}")
-        object.__setattr__(self, "frames", int(self.frames))
-        size = (self.size, self.size) if isinstance(self.size, (int, np.integer)) else tuple(self.size)
-        if len(size) != 2 or any(isinstance(v, bool) or int(v) != v or not 8 <= int(v) <= 4096 for v in size):
+        object.__setattr__(self, "frames", _positive_int("frames", self.frames, MAX_FRAMES))
+        if self.levels is not None and self.frames * len(self.levels) > MAX_FRAMES:
+            raise ValueError(
+                f"frames x levels = {self.frames} x {len(self.levels)} exceeds the maximum of {MAX_FRAMES} frames"
+            )
+        size = (self.size, self.size) if isinstance(self.size, (int, np.integer)) else self.size
+        try:
+            size = tuple(size)
+        except TypeError:
+            size = ()
+        if len(size) != 2 or any(
+            isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 8 <= int(v) <= 4096 for v in size
+        ):
             raise ValueError(f"size must be an int or (width, height) in [8, 4096], got {self.size!r}")
         object.__setattr__(self, "size", (int(size[0]), int(size[1])) if size[0] != size[1] else int(size[0]))
-        if not 1.0 <= float(self.yfov) <= 170.0:
-            raise ValueError(f"yfov must be in [1, 170] degrees, got {self.yfov}")
-        if isinstance(self.workers, bool) or int(self.workers) != self.workers or int(self.workers) < 1:
-            raise ValueError(f"workers must be a positive integer, got {self.workers!r}")
-        if isinstance(self.seed, bool) or int(self.seed) != self.seed or int(self.seed) < 0:
-            raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
-        if not str(self.out):
+        if (
+            isinstance(self.yfov, bool)
+            or not isinstance(self.yfov, (int, float))
+            or not 1.0 <= float(self.yfov) <= 170.0
+        ):
+            raise ValueError(f"yfov must be in [1, 170] degrees, got {self.yfov!r}")
+        object.__setattr__(self, "workers", _positive_int("workers", self.workers, MAX_WORKERS))
+        if self.shards is not None:
+            object.__setattr__(self, "shards", _positive_int("shards", self.shards, MAX_FRAMES))
+        object.__setattr__(self, "retries", _nonneg_int("retries", self.retries, 10))
+        if self.executor not in EXECUTORS:
+            raise ValueError(f"executor must be one of {EXECUTORS}, got {self.executor!r}")
+        if self.address is not None:
+            if self.executor != "ray":
+                raise ValueError(f"address is only for executor 'ray' (executor is {self.executor!r})")
+            if not isinstance(self.address, str) or not (self.address == "auto" or ":" in self.address):
+                raise ValueError(f"address must be 'auto' or HOST:PORT, got {self.address!r}")
+        object.__setattr__(self, "seed", _nonneg_int("seed", self.seed, 2**63 - 1))
+        if self.scene_seed is not None:
+            object.__setattr__(self, "scene_seed", _nonneg_int("scene_seed", self.scene_seed, 2**63 - 1))
+        if not isinstance(self.out, (str, os.PathLike)) or not str(self.out):
             raise ValueError("out must be a directory path")
         self.scene_config()  # validates family, params and lighting
 
@@ -125,13 +204,18 @@ class GenerateConfig:
     def height(self) -> int:
         return self.size if isinstance(self.size, int) else self.size[1]
 
+    @property
+    def parallel(self) -> bool:
+        """Whether frames are rendered by shards in other processes (not in this one)."""
+        return self.executor == "ray" or self.workers > 1
+
     def scene_config(self) -> SceneConfig:
         seed = self.seed if self.scene_seed is None else self.scene_seed
         return SceneConfig(self.family, dict(self.params), seed, self.lighting)
 
     def identity(self) -> dict[str, Any]:
         """The result-defining fields (JSON), hashed by :meth:`digest`."""
-        d = {k: v for k, v in asdict(self).items() if k not in ("workers", "out", "overwrite", "progress")}
+        d = {k: v for k, v in asdict(self).items() if k not in _EXECUTION_FIELDS}
         d["params"] = self.scene_config().resolved_params()
         d["scene_seed"] = self.scene_config().seed
         d["levels"] = list(d["levels"]) if d["levels"] is not None else None
@@ -139,7 +223,7 @@ class GenerateConfig:
         return d
 
     def __hash__(self) -> int:  # params is a dict
-        return hash((self.digest(), str(self.out), self.workers, self.overwrite, self.progress))
+        return hash((self.digest(), *(str(getattr(self, k)) for k in _EXECUTION_FIELDS)))
 
     def digest(self) -> str:
         payload = {"format_version": FORMAT_VERSION, "generator_version": GENERATOR_VERSION, **self.identity()}
@@ -153,6 +237,12 @@ class GenerateConfig:
         return cls(**{**GENERATE_PRESETS[name], **overrides})
 
 
+def _nonneg_int(name: str, value: Any, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= int(value) <= high:
+        raise ValueError(f"{name} must be an integer in [0, {high}], got {value!r}")
+    return int(value)
+
+
 GENERATE_PRESETS: dict[str, dict[str, Any]] = {
     "train": {"split": "train", "frames": 200, "size": 128},
     "test": {"split": "test", "frames": 100, "size": 128},
@@ -162,7 +252,7 @@ GENERATE_PRESETS: dict[str, dict[str, Any]] = {
 
 @dataclass
 class FramePlan:
-    """Per-frame poses (N, 4, 4) and metadata arrays, before rendering."""
+    """Per-frame poses ``world_from_cam`` (N, 4, 4) and metadata (N,) before rendering."""
 
     world_from_cam: np.ndarray
     ood_family: list[str]
@@ -175,9 +265,16 @@ class FramePlan:
 
 
 def _stream(cfg: GenerateConfig, *extra: int) -> np.random.Generator:
-    split_code = SPLITS.index(cfg.split) + 1
-    ood_code = (OOD_FAMILIES.index(cfg.ood) + 1) if cfg.ood else 0
-    return np.random.default_rng(np.random.SeedSequence([cfg.seed, split_code, ood_code, *extra]))
+    """The random stream of a set: seed, then codes derived from names (split, OOD family, level)."""
+    codes = [cfg.seed, name_code(cfg.split)]
+    if cfg.ood is not None:
+        codes.append(get_ood_family(cfg.ood).seed_code)
+    return np.random.default_rng(np.random.SeedSequence([*codes, *extra]))
+
+
+def _level_code(level: float) -> int:
+    """Stable code of a level's exact value (not of its position in the list)."""
+    return name_code(float(level).hex())
 
 
 def plan_frames(cfg: GenerateConfig, scene: Scene) -> FramePlan:
@@ -189,142 +286,48 @@ def plan_frames(cfg: GenerateConfig, scene: Scene) -> FramePlan:
     if cfg.split == "test":
         poses = scene.test_poses(n, _stream(cfg))
         return FramePlan(poses, ["none"] * n, np.zeros(n), np.ones(n), "test")
-    levels = cfg.levels if cfg.levels is not None else scene.default_levels(cfg.ood)
+    family = get_ood_family(cfg.ood)
+    levels = cfg.levels if cfg.levels is not None else scene.default_levels(family.name)
+    if n * len(levels) > MAX_FRAMES:
+        raise ValueError(f"frames x levels = {n} x {len(levels)} exceeds the maximum of {MAX_FRAMES} frames")
     chunks, lv, ls = [], [], []
-    for i, level in enumerate(levels):
-        rng = _stream(cfg, 1000 + i, int(round(level * 1e6)) & 0x7FFFFFFF)
-        chunks.append(scene.ood_poses(cfg.ood, level, n, rng))
+    for level in levels:
+        rng = _stream(cfg, _level_code(level))
+        chunks.append(scene.ood_poses(family.name, level, n, rng))
         lv.append(np.full(n, level))
-        ls.append(np.full(n, scene.ood_light_scale(cfg.ood, level)))
+        ls.append(np.full(n, scene.ood_light_scale(family.name, level)))
     return FramePlan(
-        np.concatenate(chunks), [cfg.ood] * (n * len(levels)), np.concatenate(lv), np.concatenate(ls), "ood"
+        np.concatenate(chunks), [family.name] * (n * len(levels)), np.concatenate(lv), np.concatenate(ls), "ood"
     )
 
 
-# ---------------------------------------------------------------------- rendering / writing
-def _frame_name(i: int) -> str:
-    return f"{IMAGES_DIR}/{i:06d}.png"
-
-
-def _write_frame(root: Path, index: int, rgb: np.ndarray, depth: np.ndarray | None) -> None:
-    path = root / _frame_name(index)
-    if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[..., ::-1])):
-        raise OSError(f"could not write {path}")
-    if depth is not None:
-        mm = np.clip(np.round(depth / DEPTH_SCALE_M), 0, 65535).astype(np.uint16)
-        dpath = root / DEPTH_DIR / Path(_frame_name(index)).name
-        if not cv2.imwrite(str(dpath), mm):
-            raise OSError(f"could not write {dpath}")
-
-
-def _render_range(
-    scene: Scene,
-    renderer,
-    root: Path,
-    start: int,
-    poses: np.ndarray,
-    light_scale: np.ndarray,
-    depth: bool,
-    progress=None,
-) -> None:
-    for k in range(len(poses)):
-        out = renderer.render(scene, poses[k], depth=depth, light_scale=float(light_scale[k]))
-        rgb, d = out if depth else (out, None)
-        _write_frame(root, start + k, rgb, d)
-        if progress is not None:
-            progress.update(1)
-
-
-_worker_state: dict[str, Any] = {}
-
-
-def _worker_init(scene_cfg: dict, width: int, height: int, yfov: float, depth: bool, root: str, threads: int) -> None:
-    os.environ.setdefault("LP_NUM_THREADS", str(threads))  # llvmpipe threads per worker (before GL starts)
-    _worker_state.update(scene_cfg=scene_cfg, size=(width, height), yfov=yfov, depth=depth, root=Path(root))
-
-
-def _worker_chunk(task: tuple[int, np.ndarray, np.ndarray]) -> int:
-    from .registry import make_scene  # noqa: PLC0415
-    from .render import get_renderer  # noqa: PLC0415
-
-    start, poses, light_scale = task
-    st = _worker_state
-    if "scene" not in st:
-        st["scene"] = make_scene(SceneConfig.from_dict(st["scene_cfg"]))
-    renderer = get_renderer(st["size"][0], st["size"][1], st["yfov"])
-    _render_range(st["scene"], renderer, st["root"], start, poses, light_scale, st["depth"])
-    return len(poses)
-
-
-def _render_all(cfg: GenerateConfig, scene: Scene, plan: FramePlan, root: Path) -> None:
-    n = len(plan)
-    bar = tqdm(
-        total=n,
-        desc=f"{cfg.family}/{cfg.split}" + (f"/{cfg.ood}" if cfg.ood else ""),
-        unit="frame",
-        disable=not cfg.progress,
-        leave=False,
-    )
-    try:
-        if cfg.workers == 1 or n <= _CHUNK:
-            from .render import get_renderer  # noqa: PLC0415
-
-            renderer = get_renderer(cfg.width, cfg.height, cfg.yfov)
-            _render_range(scene, renderer, root, 0, plan.world_from_cam, plan.light_scale, cfg.depth, bar)
-            return
-        tasks = [
-            (s, plan.world_from_cam[s : s + _CHUNK], plan.light_scale[s : s + _CHUNK]) for s in range(0, n, _CHUNK)
-        ]
-        workers = min(cfg.workers, len(tasks))
-        threads = max(1, (os.cpu_count() or 1) // workers)
-        ctx = mp.get_context("spawn")
-        pool = ctx.Pool(
-            workers,
-            initializer=_worker_init,
-            initargs=(scene.config.to_dict(), cfg.width, cfg.height, cfg.yfov, cfg.depth, str(root), threads),
-        )
-        try:
-            for done in pool.imap_unordered(_worker_chunk, tasks):
-                bar.update(done)
-            pool.close()
-        except BaseException:
-            pool.terminate()
-            raise
-        finally:
-            pool.join()
-    finally:
-        bar.close()
+# ---------------------------------------------------------------------- manifest
 
 
 def _manifest(cfg: GenerateConfig, scene: Scene, plan: FramePlan, dist_m, dist_deg) -> dict[str, Any]:
     K = intrinsics_from_fov(cfg.width, cfg.height, cfg.yfov)
-    frames = []
-    for i in range(len(plan)):
-        fam = plan.ood_family[i]
-        if fam == "light":
-            ood_distance = abs(math.log(plan.light_scale[i]))
-        elif fam in ("yaw", "pitch"):
-            ood_distance = float(dist_deg[i])
-        else:
-            ood_distance = float(dist_m[i])
-        frames.append(
-            {
-                "name": _frame_name(i),
-                "split": plan.split,
-                "ood_family": fam,
-                "level": float(plan.level[i]),
-                "distance_m": float(dist_m[i]),
-                "distance_deg": float(dist_deg[i]),
-                "light_scale": float(plan.light_scale[i]),
-                "ood_distance": ood_distance,
-                "world_from_cam": plan.world_from_cam[i].tolist(),
-            }
-        )
+    ood_distance = axis_distance(plan.ood_family, dist_m, dist_deg, plan.light_scale)
+    frames = [
+        {
+            "name": frame_name(i),
+            "split": plan.split,
+            "ood_family": plan.ood_family[i],
+            "level": float(plan.level[i]),
+            "distance_m": float(dist_m[i]),
+            "distance_deg": float(dist_deg[i]),
+            "light_scale": float(plan.light_scale[i]),
+            "ood_distance": float(ood_distance[i]),
+            "world_from_cam": plan.world_from_cam[i].tolist(),
+        }
+        for i in range(len(plan))
+    ]
     levels = sorted(set(plan.level.tolist()), key=list(plan.level).index) if cfg.split == "ood" else []
+    family = get_ood_family(cfg.ood) if cfg.ood is not None else None
     return {
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
         "complete": True,
+        "generator_version": GENERATOR_VERSION,
         "config_hash": cfg.digest(),
         "generate_config": cfg.identity(),
         "scene": scene.config.to_dict(),
@@ -332,6 +335,15 @@ def _manifest(cfg: GenerateConfig, scene: Scene, plan: FramePlan, dist_m, dist_d
         "family": scene.family,
         "split": cfg.split,
         "ood_family": cfg.ood,
+        "ood": None
+        if family is None
+        else {
+            "name": family.name,
+            "kind": family.kind,
+            "unit": family.unit,
+            "distance_unit": family.distance_unit,
+            "in_distribution_level": family.in_distribution_level,
+        },
         "levels": levels,
         "seed": cfg.seed,
         "width": cfg.width,
@@ -349,6 +361,9 @@ def _manifest(cfg: GenerateConfig, scene: Scene, plan: FramePlan, dist_m, dist_d
     }
 
 
+# ---------------------------------------------------------------------- the output directory
+
+
 def _check_existing(out: Path, cfg: GenerateConfig) -> bool:
     """True if ``out`` already holds this dataset (skip); raises if it holds something else."""
     if not out.exists():
@@ -356,10 +371,10 @@ def _check_existing(out: Path, cfg: GenerateConfig) -> bool:
     try:
         manifest = read_manifest(out)
     except (ValueError, FileNotFoundError) as exc:
+        if out.is_dir() and not any(out.iterdir()):
+            return False
         if cfg.overwrite:
-            if out.is_dir() and not any(out.iterdir()):
-                return False
-            if out.is_dir() and (out / MANIFEST).is_file() or (out / IMAGES_DIR).is_dir():
+            if (out / MANIFEST).is_file() or (out / IMAGES_DIR).is_dir():
                 return False
             raise ValueError(f"refusing to overwrite {out}: it is not a synth_scenes dataset ({exc})") from None
         raise ValueError(
@@ -378,62 +393,137 @@ def _check_existing(out: Path, cfg: GenerateConfig) -> bool:
     return False
 
 
-def generate_dataset(cfg: GenerateConfig) -> Path:
+@contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Turn SIGTERM into :class:`Terminated` while generating (main thread, default handler only)."""
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGTERM) not in (
+        signal.SIG_DFL,
+        None,
+    ):
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise Terminated(f"terminated by signal {signum}")
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+# ---------------------------------------------------------------------- rendering
+
+
+def _job(cfg: GenerateConfig, scene: Scene, plan: FramePlan, indices: np.ndarray) -> FrameJob:
+    return FrameJob(
+        scene=scene.config.to_dict(),
+        width=cfg.width,
+        height=cfg.height,
+        yfov=float(cfg.yfov),
+        depth=cfg.depth,
+        indices=indices,
+        world_from_cam=plan.world_from_cam[indices],
+        light_scale=plan.light_scale[indices],
+    )
+
+
+def _render_missing(
+    cfg: GenerateConfig,
+    scene: Scene,
+    plan: FramePlan,
+    part: PartialDir,
+    missing: np.ndarray,
+    on_frame: Callable[[int, int], None] | None,
+) -> None:
+    n = len(plan)
+    done = n - len(missing)
+    bar = tqdm(
+        total=n,
+        initial=done,
+        desc=f"{cfg.family}/{cfg.split}" + (f"/{cfg.ood}" if cfg.ood else ""),
+        unit="frame",
+        disable=not cfg.progress,
+        leave=False,
+    )
+    counter = [done]
+
+    def frame_done(_index: int) -> None:
+        counter[0] += 1
+        bar.update(1)
+        if on_frame is not None:
+            on_frame(counter[0], n)
+
+    try:
+        if not cfg.parallel:
+            render_frames(_job(cfg, scene, plan, missing), part.path, scene=scene, on_frame=frame_done)
+            return
+        ranges = shard_ranges(n, cfg.shards if cfg.shards is not None else math.ceil(n / _CHUNK))
+        shard_root = part.shard_root().resolve()
+        shard_root.mkdir(exist_ok=True)
+        tasks = []
+        for a, b in ranges:
+            idx = missing[(missing >= a) & (missing < b)]
+            if len(idx):
+                tasks.append(ShardTask(a, b, _job(cfg, scene, plan, idx), str(shard_root)))
+
+        def merge(report: ShardReport) -> None:
+            for _ in range(part.merge_shard(Path(report.path))):
+                frame_done(-1)
+
+        logger.info(
+            "rendering %d frames in %d shards (%s executor, %d workers)",
+            len(missing),
+            len(tasks),
+            cfg.executor,
+            cfg.workers,
+        )
+        run_shards(
+            tasks, executor=cfg.executor, workers=cfg.workers, retries=cfg.retries, address=cfg.address, on_done=merge
+        )
+    finally:
+        bar.close()
+
+
+def generate_dataset(cfg: GenerateConfig, *, on_frame: Callable[[int, int], None] | None = None) -> Path:
     """Generate the dataset described by ``cfg`` into ``cfg.out``; returns the directory.
 
-    With ``cfg.workers > 1`` worker processes are *spawned*: a script calling this must guard its
+    Resumes ``DIR.partial`` left by an interrupted run of the same config. ``on_frame(done,
+    total)`` is called in this process after each frame is on disk (an exception raised there
+    interrupts generation like Ctrl-C: the frames written so far are kept for a resume).
+    Raises ``ValueError`` (before any work) for bad output paths, ``OutputInUse`` when another
+    live process writes ``DIR``, ``ShardFailed`` when a shard keeps failing.
+
+    With ``workers > 1`` worker processes are *spawned*: a script calling this must guard its
     entry point with ``if __name__ == "__main__":``.
     """
     if not isinstance(cfg, GenerateConfig):
         raise ValueError(f"generate_dataset needs a GenerateConfig, got {type(cfg).__name__}")
-    from .registry import make_scene  # noqa: PLC0415
-
-    out = Path(cfg.out)
+    check_executor(cfg.executor)
+    out = check_output_path(cfg.out)
     if _check_existing(out, cfg):
         return out
     scene = make_scene(cfg.scene_config())
-    plan = plan_frames(cfg, scene)
+    plan = plan_frames(cfg, scene)  # every level checked before anything is written
     dist_m, dist_deg = distance_to_trajectory(plan.world_from_cam, scene.reference_trajectory())
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f"{out.name}.tmp-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    try:
-        (tmp / IMAGES_DIR).mkdir(parents=True)
-        if cfg.depth:
-            (tmp / DEPTH_DIR).mkdir()
-        logger.info("generating %d %s frames of %s into %s", len(plan), cfg.split, cfg.family, out)
-        _render_all(cfg, scene, plan, tmp)
-        names = [_frame_name(i) for i in range(len(plan))]
+    with _sigterm_as_interrupt(), PartialDir(out, cfg.digest()) as part:
+        if _check_existing(out, cfg):  # another process may have finished it while we planned
+            return out
+        n = len(plan)
+        missing = np.array([i for i in range(n) if not frame_complete(part.path, i, cfg.depth)], dtype=int)
+        if part.resumed or len(missing) < n:
+            logger.info("resuming %s: %d of %d frames already written", part.path, n - len(missing), n)
+        logger.info("generating %d %s frames of %s into %s", n, cfg.split, cfg.family, out)
+        if len(missing):
+            _render_missing(cfg, scene, plan, part, missing, on_frame)
         write_pose_file(
-            tmp / POSES,
-            names,
+            part.path / POSES,
+            [frame_name(i) for i in range(n)],
             plan.world_from_cam,
             header=f"synth_scenes {scene.family} split={cfg.split} config_hash={cfg.digest()}",
         )
         manifest = _manifest(cfg, scene, plan, dist_m, dist_deg)
-        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1))  # completion marker: written last
-        _publish(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if tmp.exists():  # a worker may still have been writing
-            shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        atomic_write_text(part.path / MANIFEST, json.dumps(manifest, indent=1))  # completion marker: last
+        part.publish()
     return out
-
-
-def _publish(tmp: Path, out: Path) -> None:
-    """Move the finished ``tmp`` directory to ``out`` (replacing an old dataset there)."""
-    if not out.exists():
-        os.replace(tmp, out)
-        return
-    old = out.parent / f"{out.name}.old-{os.getpid()}"
-    if old.exists():
-        shutil.rmtree(old)
-    os.replace(out, old)
-    try:
-        os.replace(tmp, out)
-    except BaseException:
-        os.replace(old, out)
-        raise
-    shutil.rmtree(old, ignore_errors=True)

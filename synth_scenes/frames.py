@@ -1,0 +1,134 @@
+"""Rendering a set of planned frames into a directory, one atomically written file at a time.
+
+This is the unit every executor runs: the in-process loop renders straight into the partial
+dataset directory, a shard (``shards.py``) renders its frame range into a shard directory that
+the driver then merges. A frame ``i`` is ``images/{i:06d}.png`` (RGB) and, with depth,
+``depth/{i:06d}.png`` (16-bit millimetres), depth written first: the RGB file's presence means
+the frame is complete, which is what resuming relies on.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from .config import SceneConfig, canonical_json
+from .dataset import DEPTH_DIR, DEPTH_SCALE_M, IMAGES_DIR
+from .registry import make_scene
+from .render import get_renderer
+from .safe_io import atomic_write_bytes
+from .scene import Scene
+
+__all__ = ["FrameJob", "frame_name", "depth_name", "encode_png", "render_frames", "frame_complete"]
+
+logger = logging.getLogger(__name__)
+
+_scene_cache: dict[str, Scene] = {}  # one scene per worker process (workers render one dataset)
+
+
+def frame_name(index: int) -> str:
+    """Relative name of frame ``index``'s RGB image: ``images/000012.png``."""
+    return f"{IMAGES_DIR}/{index:06d}.png"
+
+
+def depth_name(index: int) -> str:
+    """Relative name of frame ``index``'s depth image: ``depth/000012.png``."""
+    return f"{DEPTH_DIR}/{index:06d}.png"
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """Lossless PNG bytes of an RGB uint8 (H, W, 3) or a uint16 (H, W) image (OpenCV defaults,
+    deterministic for the same pixels)."""
+    data = np.ascontiguousarray(image[..., ::-1] if image.ndim == 3 else image)
+    ok, buf = cv2.imencode(".png", data)
+    if not ok:
+        raise OSError(f"PNG encoding failed for an image of shape {image.shape}")
+    return buf.tobytes()
+
+
+def frame_complete(root: Path, index: int, depth: bool) -> bool:
+    """Whether frame ``index`` is fully written under ``root`` (non-empty RGB, and depth if asked)."""
+    rgb = root / frame_name(index)
+    if not (rgb.is_file() and rgb.stat().st_size > 0):
+        return False
+    return not depth or ((root / depth_name(index)).is_file() and (root / depth_name(index)).stat().st_size > 0)
+
+
+@dataclass(frozen=True)
+class FrameJob:
+    """Frames to render, with everything a worker process needs (picklable).
+
+    ``scene``: ``SceneConfig.to_dict()``; ``indices`` (k,) frame numbers; ``world_from_cam``
+    (k, 4, 4) and ``light_scale`` (k,) for those frames; image ``width`` × ``height``, ``yfov``
+    in degrees, ``depth``: also write depth images.
+    """
+
+    scene: dict[str, Any]
+    width: int
+    height: int
+    yfov: float
+    depth: bool
+    indices: np.ndarray
+    world_from_cam: np.ndarray
+    light_scale: np.ndarray
+
+    def __post_init__(self) -> None:
+        k = len(self.indices)
+        if np.shape(self.world_from_cam) != (k, 4, 4) or np.shape(self.light_scale) != (k,):
+            raise ValueError(
+                f"FrameJob needs world_from_cam (k, 4, 4) and light_scale (k,) for k={k} indices, got "
+                f"{np.shape(self.world_from_cam)} and {np.shape(self.light_scale)}"
+            )
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+
+def _scene_for(job: FrameJob) -> Scene:
+    key = canonical_json(job.scene)
+    if key not in _scene_cache:
+        _scene_cache.clear()
+        _scene_cache[key] = make_scene(SceneConfig.from_dict(job.scene))
+    return _scene_cache[key]
+
+
+def render_frames(
+    job: FrameJob,
+    root: str | os.PathLike,
+    scene: Scene | None = None,
+    on_frame: Callable[[int], None] | None = None,
+    hook: Callable[[int], None] | None = None,
+) -> int:
+    """Render ``job``'s frames into ``root`` (``images/``, ``depth/`` created as needed); returns
+    the number written. Each file is written atomically, depth before RGB. ``scene``: the built
+    scene (default: built from ``job.scene``, cached per process); ``on_frame(index)`` is called
+    after each complete frame (an exception there stops the loop; written frames stay valid);
+    ``hook(index)`` before each frame (fault injection in tests)."""
+    root = Path(root)
+    scene = scene if scene is not None else _scene_for(job)
+    (root / IMAGES_DIR).mkdir(parents=True, exist_ok=True)
+    if job.depth:
+        (root / DEPTH_DIR).mkdir(parents=True, exist_ok=True)
+    renderer = get_renderer(job.width, job.height, job.yfov)
+    for k, index in enumerate(job.indices):
+        index = int(index)
+        if hook is not None:
+            hook(index)
+        out = renderer.render(scene, job.world_from_cam[k], depth=job.depth, light_scale=float(job.light_scale[k]))
+        if job.depth:
+            rgb, d = out
+            mm = np.clip(np.round(d / DEPTH_SCALE_M), 0, 65535).astype(np.uint16)
+            atomic_write_bytes(root / depth_name(index), encode_png(mm))
+        else:
+            rgb = out
+        atomic_write_bytes(root / frame_name(index), encode_png(rgb))
+        if on_frame is not None:
+            on_frame(index)
+    return len(job)

@@ -1,0 +1,311 @@
+"""The output side of generation: path checks, the lock, the resumable partial directory, publishing.
+
+For an output ``DIR`` generation works in ``DIR.partial`` (frames written one by one, atomically),
+holds an exclusive ``flock`` on ``.DIR.lock`` beside it (released by the kernel when the process
+dies, SIGKILL included), and finally renames the finished directory to ``DIR``. A rerun with the
+same config hash resumes a partial directory left by a dead process (only missing frames are
+rendered); a partial directory of another config is emptied and reused; one whose lock is held
+by a live process is refused with :class:`OutputInUse`. Leftovers of dead processes
+(``DIR.tmp-<pid>`` of generator version 1, ``DIR.old-<pid>``, stray temporary files) are removed.
+
+The lock is per host: on a network filesystem without ``flock`` support two hosts writing the
+same ``DIR`` are not kept apart.
+"""
+
+from __future__ import annotations
+
+import errno
+import fcntl
+import json
+import logging
+import os
+import re
+import shutil
+import socket
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from .dataset import DEPTH_DIR, IMAGES_DIR
+from .safe_io import atomic_write_text, read_text
+
+__all__ = [
+    "OutputInUse",
+    "check_output_path",
+    "check_output_file",
+    "partial_path",
+    "lock_path",
+    "clean_stale",
+    "PartialDir",
+    "pid_alive",
+    "publish",
+]
+
+logger = logging.getLogger(__name__)
+
+PARTIAL_MARKER = "partial.json"
+SHARDS_DIR = "shards"
+_PARTIAL_FORMAT = "synth_scenes.partial"
+_PID_SUFFIX = re.compile(r"\.(?:tmp|old)-(\d+)$")
+
+
+class OutputInUse(ValueError):
+    """The output directory is being written by another live process."""
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists on this host (a process of another user counts as alive)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def partial_path(out: Path) -> Path:
+    """``DIR.partial``: where the frames of ``DIR`` are written until it is complete."""
+    return out.parent / f"{out.name}.partial"
+
+
+def lock_path(out: Path) -> Path:
+    """``.DIR.lock``: the lock file beside ``DIR``."""
+    return out.parent / f".{out.name}.lock"
+
+
+def check_output_path(out: str | os.PathLike) -> Path:
+    """Check, before any work, that a dataset can be written at ``out``; returns it as a ``Path``.
+
+    ``ValueError`` if ``out`` (or ``DIR.partial``) is an existing file, if a parent is a file, or
+    if the nearest existing parent directory is not writable (probed by creating a file there).
+    """
+    out = Path(out)
+    if out.name in ("", ".", ".."):
+        raise ValueError(f"output must name a directory, got {str(out)!r}")
+    for p in (out, partial_path(out)):
+        if p.exists() and not p.is_dir():
+            raise ValueError(f"output {p} exists and is a file, not a directory; choose another output path")
+    parent = _nearest_existing_parent(out)
+    _probe_writable(out if out.is_dir() else parent)
+    return out
+
+
+def _nearest_existing_parent(path: Path) -> Path:
+    parent = path.parent
+    while not parent.exists():
+        if parent.is_symlink():  # a dangling symlink
+            raise ValueError(f"output parent {parent} is a broken symlink")
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f"output parent {parent} is a file, not a directory; choose another output path")
+    return parent
+
+
+def _probe_writable(folder: Path) -> None:
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".synth-scenes-probe-", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ValueError(f"cannot write to {folder}: {exc.strerror or exc}; choose another output path") from None
+
+
+def check_output_file(path: str | os.PathLike) -> Path:
+    """Check, before any work, that a file can be written at ``path`` (not a directory; the nearest
+    existing parent is a writable directory); returns it as a ``Path``."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"output {path} is a directory, not a file; choose another output path")
+    _probe_writable(path.parent if path.parent.is_dir() else _nearest_existing_parent(path))
+    return path
+
+
+def clean_stale(out: Path) -> list[Path]:
+    """Remove ``DIR.tmp-<pid>`` / ``DIR.old-<pid>`` beside ``out`` whose process is dead; returns them."""
+    removed = []
+    if not out.parent.is_dir():
+        return removed
+    for p in out.parent.iterdir():
+        if not p.name.startswith(f"{out.name}."):
+            continue
+        m = _PID_SUFFIX.search(p.name)
+        if m is None or p.name != f"{out.name}{m.group(0)}" or pid_alive(int(m.group(1))):
+            continue
+        logger.info("removing %s, left behind by dead process %s", p, m.group(1))
+        shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
+        removed.append(p)
+    return removed
+
+
+def _remove_stray_tmp_files(folder: Path) -> None:
+    """Delete temporary files (``.NAME.tmp-<pid>``) of dead processes in ``folder``."""
+    if not folder.is_dir():
+        return
+    for p in folder.iterdir():
+        m = _PID_SUFFIX.search(p.name)
+        if m is not None and p.name.startswith(".") and not pid_alive(int(m.group(1))):
+            p.unlink(missing_ok=True)
+
+
+class PartialDir:
+    """``DIR.partial`` held under the lock; use as a context manager (:meth:`acquire`).
+
+    On entry the lock is taken (or :class:`OutputInUse` raised), stale leftovers are cleaned and the
+    directory is prepared for ``config_hash``: resumed if it holds frames of the same config,
+    emptied if it holds another config's. On exit (normally or by an exception) the lock file is
+    removed; the partial directory stays for a later resume unless :meth:`publish` moved it.
+    """
+
+    def __init__(self, out: Path, config_hash: str):
+        self.out = Path(out)
+        self.path = partial_path(self.out)
+        self.config_hash = config_hash
+        self._lock_fd: int | None = None
+        self.resumed = False
+
+    # ------------------------------------------------------------------ lock
+    def __enter__(self) -> PartialDir:
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        lock = lock_path(self.out)
+        while True:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                os.close(fd)
+                if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                    raise
+                raise OutputInUse(
+                    f"{self.out} is being generated by another process ({_read_owner(lock)}); "
+                    "wait for it to finish or stop it, then rerun to resume"
+                ) from None
+            try:  # the holder may have removed the file after we opened it: lock the current one
+                same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        self._lock_fd = fd
+        os.ftruncate(fd, 0)
+        os.write(fd, f"pid {os.getpid()} on {socket.gethostname()}, config hash {self.config_hash}\n".encode())
+        try:
+            clean_stale(self.out)
+            self._prepare()
+        except BaseException:
+            self._release()
+            raise
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._release()
+
+    def _release(self) -> None:
+        if self._lock_fd is None:
+            return
+        try:  # remove the lock file while holding it; a process that opened it before retries safely
+            lock_path(self.out).unlink(missing_ok=True)
+        finally:
+            os.close(self._lock_fd)
+            self._lock_fd = None
+
+    # ------------------------------------------------------------------ contents
+    def _prepare(self) -> None:
+        p = self.path
+        if p.is_dir() and any(p.iterdir()):
+            marker = _read_marker(p / PARTIAL_MARKER)
+            if marker is None:
+                raise ValueError(
+                    f"{p} exists but is not a synth_scenes partial dataset (no readable {PARTIAL_MARKER}); "
+                    "remove it or choose another --out"
+                )
+            if marker.get("config_hash") == self.config_hash:
+                self.resumed = True
+            else:
+                logger.info("%s holds frames of another config (hash %s): replacing them", p, marker.get("config_hash"))
+                for child in p.iterdir():
+                    shutil.rmtree(child) if child.is_dir() and not child.is_symlink() else child.unlink()
+        p.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(
+            p / PARTIAL_MARKER,
+            json.dumps({"format": _PARTIAL_FORMAT, "config_hash": self.config_hash}) + "\n",
+        )
+        for sub in (IMAGES_DIR, DEPTH_DIR):
+            _remove_stray_tmp_files(p / sub)
+        self.merge_leftover_shards()
+
+    def shard_root(self) -> Path:
+        return self.path / SHARDS_DIR
+
+    def merge_shard(self, shard: Path) -> int:
+        """Move the complete frame files of ``shard`` into the partial directory; returns how many."""
+        moved = 0
+        for sub in (DEPTH_DIR, IMAGES_DIR):  # depth first: an RGB file means a complete frame
+            src = shard / sub
+            if not src.is_dir():
+                continue
+            (self.path / sub).mkdir(exist_ok=True)
+            for f in sorted(src.iterdir()):
+                if f.name.startswith(".") or f.suffix != ".png" or f.stat().st_size == 0:
+                    continue
+                os.replace(f, self.path / sub / f.name)
+                moved += sub == IMAGES_DIR
+        shutil.rmtree(shard, ignore_errors=True)
+        return moved
+
+    def merge_leftover_shards(self) -> None:
+        """Merge shard directories left by an interrupted run (complete ones and the temporary ones
+        of dead processes: their files are individually complete); leave those of live processes."""
+        root = self.shard_root()
+        if not root.is_dir():
+            return
+        for shard in sorted(root.iterdir()):
+            m = _PID_SUFFIX.search(shard.name)
+            if m is not None and pid_alive(int(m.group(1))) and int(m.group(1)) != os.getpid():
+                continue
+            n = self.merge_shard(shard)
+            if n:
+                logger.info("merged %d frames from %s", n, shard)
+
+    def publish(self) -> Path:
+        """Drop the bookkeeping (marker, shard folder) and rename the directory to ``DIR``."""
+        (self.path / PARTIAL_MARKER).unlink(missing_ok=True)
+        shutil.rmtree(self.shard_root(), ignore_errors=True)
+        publish(self.path, self.out)
+        return self.out
+
+
+def _read_marker(path: Path) -> dict[str, Any] | None:
+    try:
+        data = json.loads(read_text(path))
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and data.get("format") == _PARTIAL_FORMAT else None
+
+
+def _read_owner(lock: Path) -> str:
+    try:
+        return lock.read_text().strip() or "owner unknown"
+    except OSError:
+        return "owner unknown"
+
+
+def publish(tmp: Path, out: Path) -> None:
+    """Move the finished ``tmp`` directory to ``out``, replacing an old dataset there (moved to
+    ``DIR.old-<pid>`` first, restored if the rename fails)."""
+    if not out.exists():
+        os.replace(tmp, out)
+        return
+    old = out.parent / f"{out.name}.old-{os.getpid()}"
+    if old.exists():
+        shutil.rmtree(old)
+    os.replace(out, old)
+    try:
+        os.replace(tmp, out)
+    except BaseException:
+        os.replace(old, out)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
