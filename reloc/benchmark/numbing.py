@@ -158,7 +158,8 @@ def numbing_table(numbing: dict) -> str:
     ]
     for axis, r in numbing.items():
         for name, pm in r["methods"].items():
-            sat = "keeps growing" if pm["saturates_at"] is None else f"{pm['saturates_at']:.2f} {r['distance_unit']}"
+            unit = r["distance_unit"].replace("|", "\\|")  # a literal pipe would split the Markdown cell
+            sat = "keeps growing" if pm["saturates_at"] is None else f"{pm['saturates_at']:.2f} {unit}"
             lines.append(
                 f"| {axis} | {name} | {sat} | {pm['spearman_translation']:.2f} | "
                 f"{pm['spearman_translation_filtered']:.2f} ({pm['numbing_n_kept']}/{pm['n']}) |"

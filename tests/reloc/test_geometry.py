@@ -689,14 +689,74 @@ def _inputs(g: torch.Generator) -> dict:
         "translation_error": (G.translation_error, (T, rand_poses((2,), g))),
         "rotation_error_deg": (G.rotation_error_deg, (T, rand_poses((2,), g))),
         "rotation_angle": (G.rotation_angle, (T[:, :3, :3],)),
+        "medoid_pose": (G.medoid_pose, (rand_poses((2, 5), g),)),
     }
 
 
 FUNCTIONS = list(_inputs(gen(0)))
+TESTED_ON_THEIR_OWN = {"medoid_index", "check_world_from_cam"}  # integer output; any array-like input
 
 
 def test_every_public_function_is_covered():
-    assert set(G.__all__) <= set(FUNCTIONS)
+    assert set(G.__all__) - TESTED_ON_THEIR_OWN <= set(FUNCTIONS)
+
+
+# --------------------------------------------------------------------------------------------
+# the one pose validator and the one medoid
+
+
+def test_check_world_from_cam_accepts_poses_and_names_each_problem():
+    T = rand_poses((3,), gen(40))
+    assert_close(G.check_world_from_cam(T.numpy()), T, atol=0)  # numpy in, the same poses out
+    assert G.check_world_from_cam(T.tolist()).shape == (3, 4, 4)
+    cases = []
+    bad = T.clone()
+    bad[1, 0, 3] = float("nan")
+    cases.append((bad, r"contains NaN or inf \(poses \[1\]\)"))
+    bad = T.clone()
+    bad[2, 3] = torch.tensor([0.0, 0.0, 1.0, 1.0], dtype=F64)
+    cases.append((bad, r"bottom row of a pose must be \[0, 0, 0, 1\] \(poses \[2\]\)"))
+    bad = T.clone()
+    bad[0, :3, :3] *= 1.1
+    cases.append((bad, r"proper rotation matrices .* \(poses \[0\]\)"))
+    bad = T.clone()
+    bad[0, :3, 0] *= -1  # a reflection: orthonormal, det -1
+    cases.append((bad, r"proper rotation"))
+    cases.append((T[:, :3], r"must have shape \(N, 4, 4\), got \(3, 3, 4\)"))
+    cases.append((T.to(torch.complex128), "real-valued"))
+    cases.append((np.array([["a"]]), "numeric"))
+    for value, pattern in cases:
+        with pytest.raises(ValueError, match=pattern):
+            G.check_world_from_cam(value, "poses")
+    with pytest.raises(ValueError, match="need at least 4 poses, got 3"):
+        G.check_world_from_cam(T, min_count=4)
+    scaled = T.clone()
+    scaled[0, :3, :3] *= 1.1
+    G.check_world_from_cam(scaled, rigid=False)  # shape and finiteness only (e.g. network outputs)
+
+
+def test_medoid_is_the_sample_closest_to_the_others_and_uses_the_geodesic_angle():
+    g = gen(41)
+    centre = rand_poses((1,), g)[0]
+    near = torch.stack([G.pose_compose(centre, G.se3_exp(0.01 * randn(6, g=g))) for _ in range(6)])
+    far = G.pose_compose(centre, G.se3_exp(torch.tensor([5.0, 0, 0, 0, 0, 2.5], dtype=F64)))
+    samples = torch.cat([far[None], near])[None]  # (1, 7, 4, 4): one outlier first
+    idx = int(G.medoid_index(samples)[0])
+    d = [
+        float(
+            sum(
+                G.translation_error(samples[0, i], samples[0, j])
+                + G.rotation_angle(samples[0, i, :3, :3].T @ samples[0, j, :3, :3])
+                for j in range(7)
+            )
+        )
+        for i in range(7)
+    ]
+    assert idx == int(np.argmin(d)) and idx != 0
+    assert_close(G.medoid_pose(samples)[0], samples[0, idx], atol=0)
+    # near pi the atan2 angle stays exact where arccos((tr - 1) / 2) loses digits
+    R = G.so3_exp(torch.tensor([[0.0, 0.0, PI - 1e-7]], dtype=F64))[0]
+    assert abs(float(G.rotation_angle(R)) - (PI - 1e-7)) < 1e-12
 
 
 @pytest.mark.parametrize("name", FUNCTIONS)

@@ -13,7 +13,7 @@ from reloc import CVAE, ModelConfig, TrainConfig, load_checkpoint
 from reloc.diagnostics import latent_diagnostics
 from reloc.geometry import se3_exp, translation_error
 from reloc.noise import se3_residual
-from reloc.train import train_cvae
+from reloc.training import train_model
 
 TINY = ModelConfig(
     backbone="small_cnn",
@@ -144,7 +144,7 @@ def train_two_pose_toy(m: CVAE, iterations: int, mc_samples: int, seed: int = 0)
         log_every=iterations,
         seed=seed,
     )
-    result = train_cvae(m, poses, raw_features=feat, cfg=cfg, progress=False)
+    result = train_model(m, poses, raw_features=feat, cfg=cfg, progress=False)
     return m, feat[:1], poses, result
 
 
@@ -217,7 +217,7 @@ def _train_toy(seed, ambiguous, free_bits=0.0):
         log_every=400,
         seed=seed,
     )
-    result = train_cvae(m, poses, raw_features=raw, cfg=cfg, progress=False)
+    result = train_model(m, poses, raw_features=raw, cfg=cfg, progress=False)
     return m, raw, result
 
 
@@ -343,7 +343,7 @@ def test_input_dependent_noise_learns_the_noise_level_of_each_image():
         log_every=500,
         seed=0,
     )
-    train_cvae(m, poses, raw_features=feats, cfg=cfg, progress=False)
+    train_model(m, poses, raw_features=feats, cfg=cfg, progress=False)
     f = m.normalize_features(feats[:2])
     sig = m.noise.sigma_per_dof(f)[:, :3].mean(-1)
     assert sig[1] / sig[0] > 3, sig

@@ -8,7 +8,7 @@ import torch
 from reloc.checkpoint import CheckpointError
 from reloc.config import get_preset
 from reloc.geometry import make_pose, so3_exp
-from reloc.methods import UNCERTAINTY_METHODS, CVAEMethod, Prediction, get_method, load_method, make_method
+from reloc.methods import METHODS, CVAEMethod, Prediction, get_method, load_method, make_method
 
 pytestmark = [
     pytest.mark.filterwarnings("ignore::reloc.diagnostics.LatentCollapseWarning"),
@@ -63,12 +63,15 @@ def _predict(method, images, seed=0, **kw):
     return method.predict(images, n_samples=10, generator=torch.Generator().manual_seed(seed), **kw)
 
 
-def test_registry_holds_the_four_methods():
-    assert sorted(UNCERTAINTY_METHODS) == sorted(NAMES)
-    for name in NAMES:
+def test_registry_holds_the_methods_and_their_combinations_in_order():
+    assert list(METHODS) == [*NAMES, "cvae+hrapr", "cvae+hrapr-learned"]
+    for name in METHODS:
         cls = get_method(name)
         assert cls.name == name and isinstance(make_method(name), cls)
-    with pytest.raises(ValueError, match=r"unknown uncertainty method 'posenet'.*\['bpn', 'cvae', 'hrapr', 'rvl'\]"):
+        assert (cls.model_class is None) == bool(cls.components)
+        if cls.model_class is not None:
+            assert cls.model_class.kind == name  # checkpoints store the method name as their kind
+    with pytest.raises(ValueError, match=r"unknown uncertainty method 'posenet'; known methods: cvae, bpn, rvl, hrapr"):
         get_method("posenet")
 
 
@@ -181,5 +184,5 @@ def test_bad_inputs(fitted, query):
         fitted["rvl"].predict(raw_features=torch.zeros(2, 256))
     with pytest.raises(ValueError, match="unknown uncertainty"):
         make_method("bpn", uncertainty="entropy")
-    with pytest.raises(TypeError):
+    with pytest.raises(ValueError, match="unknown option passes for method .hrapr.; valid options: radius"):
         make_method("hrapr", passes=3)

@@ -1,22 +1,25 @@
-"""The shared pose regressor, BPN's MC-dropout head, train_regressor and the checkpoint kinds."""
+"""The shared pose regressor, BPN's MC-dropout head, train_model and the checkpoint kinds."""
 
 import pytest
 import torch
 
-from reloc.baselines import BayesianPoseNet, HRAPRRegressor, PoseRegressor, RVLRegressor, train_regressor
-from reloc.checkpoint import MODEL_KINDS, load_checkpoint
+from reloc.checkpoint import load_checkpoint
 from reloc.geometry import translation_error
+from reloc.methods import BayesianPoseNet, HRAPRRegressor, RVLRegressor
 from reloc.model import CVAE
+from reloc.registry import model_class
+from reloc.regressor import PoseRegressor
+from reloc.training import train_model
 
 
 def test_same_architecture_as_the_cvae_decoder(scenes):
     mcfg, _ = scenes.tiny()
     reg, cvae = PoseRegressor(mcfg), CVAE(mcfg)
-    assert [tuple(layer.weight.shape) for layer in reg.decoder.layers][1:] == [
+    assert [tuple(layer.weight.shape) for layer in reg.mlp.layers][1:] == [
         tuple(layer.weight.shape) for layer in cvae.decoder.layers
     ][1:]
-    assert reg.decoder.layers[0].in_features == cvae.feature_dim  # feature only, no z
-    assert reg.decoder.out.out_features == 9 and reg.decoder.skip_layer == cvae.decoder.skip_layer
+    assert reg.mlp.layers[0].in_features == cvae.feature_dim  # feature only, no z
+    assert reg.mlp.out.out_features == 9 and reg.mlp.skip_layer == cvae.decoder.skip_layer
     assert reg.noise.log_diag.shape == (6,) and reg.noise.offdiag.shape == (15,)
 
 
@@ -24,7 +27,7 @@ def test_feature_statistics_and_training_reduce_the_loss(scenes):
     mcfg, tcfg = scenes.tiny(iterations=200)
     feats, poses = scenes.latent(128, seed=0)
     model = PoseRegressor(mcfg)
-    result = train_regressor(model, poses, raw_features=feats, cfg=tcfg.replace(log_every=50), progress=False)
+    result = train_model(model, poses, raw_features=feats, cfg=tcfg.replace(log_every=50), progress=False)
     torch.testing.assert_close(model.feature_mean, feats.mean(0))
     torch.testing.assert_close(model.feature_std, feats.std(0))
     nll = [h["nll"] for h in result.history]
@@ -40,7 +43,7 @@ def test_training_is_seeded(scenes):
     for _ in range(2):
         torch.manual_seed(0)  # the MLP initialisation (the backbone is seeded by its config)
         model = BayesianPoseNet(mcfg.replace(dropout=0.1))
-        train_regressor(model, poses, raw_features=feats, cfg=tcfg, progress=False)
+        train_model(model, poses, raw_features=feats, cfg=tcfg, progress=False)
         states.append(model.state_dict())
     assert all(torch.equal(states[0][k], states[1][k]) for k in states[0])
 
@@ -70,37 +73,37 @@ def test_bpn_needs_dropout(scenes):
         BayesianPoseNet(mcfg)
 
 
-def test_train_regressor_rejects_bad_inputs(scenes):
+def test_train_model_rejects_bad_inputs(scenes):
     mcfg, tcfg = scenes.tiny(iterations=2)
     feats, poses = scenes.latent(16, seed=0)
     model = PoseRegressor(mcfg)
     bad = poses.clone()
     bad[3, 0, 3] = float("nan")
     with pytest.raises(ValueError, match="NaN"):
-        train_regressor(model, bad, raw_features=feats, cfg=tcfg, progress=False)
+        train_model(model, bad, raw_features=feats, cfg=tcfg, progress=False)
     with pytest.raises(ValueError, match=r"\(N, 4, 4\)"):
-        train_regressor(model, poses[:, :3], raw_features=feats, cfg=tcfg, progress=False)
-    with pytest.raises(ValueError, match="15 feature rows for 16 poses"):
-        train_regressor(model, poses, raw_features=feats[:15], cfg=tcfg, progress=False)
+        train_model(model, poses[:, :3], raw_features=feats, cfg=tcfg, progress=False)
+    with pytest.raises(ValueError, match=r"raw_features must have shape \(16, F\), got \(15, 256\)"):
+        train_model(model, poses, raw_features=feats[:15], cfg=tcfg, progress=False)
     with pytest.raises(ValueError, match="frozen backbone"):
-        train_regressor(
+        train_model(
             PoseRegressor(mcfg.replace(freeze_backbone=False)), poses, raw_features=feats, cfg=tcfg, progress=False
         )
     images, _ = scenes.images(16, seed=0)
     with pytest.raises(ValueError, match="pass images"):
-        train_regressor(RVLRegressor(mcfg), poses, raw_features=feats, cfg=tcfg, progress=False)
+        train_model(RVLRegressor(mcfg), poses, raw_features=feats, cfg=tcfg, progress=False)
     with pytest.raises(ValueError, match="got 15 images for 16 poses"):
-        train_regressor(model, poses, images=images[:15], cfg=tcfg, progress=False)
+        train_model(model, poses, images=images[:15], cfg=tcfg, progress=False)
 
 
-@pytest.mark.parametrize("cls", [PoseRegressor, BayesianPoseNet, RVLRegressor, HRAPRRegressor])
+@pytest.mark.parametrize("cls", [BayesianPoseNet, RVLRegressor, HRAPRRegressor])
 def test_checkpoint_round_trip(cls, tmp_path, scenes):
     mcfg, tcfg = scenes.tiny(iterations=20)
     mcfg = mcfg.replace(dropout=0.1 if cls is BayesianPoseNet else 0.0)
     images, poses = scenes.images(24, seed=2)
     model = cls(mcfg)
-    assert MODEL_KINDS[model.kind] is cls
-    train_regressor(model, poses, images=images, cfg=tcfg, progress=False)
+    assert model_class(model.kind) is cls
+    train_model(model, poses, images=images, cfg=tcfg, progress=False)
     if cls is HRAPRRegressor:
         model.build_bank(model.raw_features(images), poses)
     path = model.save(tmp_path / f"{model.kind}.pt")

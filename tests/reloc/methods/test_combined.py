@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from reloc.combine import cross_fitted_logistic, fit_logistic, robust_standardize, standardized_sum
+from reloc.methods.combined import cross_fitted_logistic, fit_logistic, robust_standardize, standardized_sum
 from reloc.metrics import auroc
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from reloc.baselines.passes import mean_pose, pass_uncertainty, tangent_gaussian
 from reloc.geometry import make_pose, pose_compose, rotation_error_deg, se3_exp, so3_exp, translation_error
+from reloc.methods.passes import mean_pose, pass_uncertainty, tangent_gaussian
 
 _LOG_2PI = math.log(2 * math.pi)
 

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from reloc.baselines import HRAPRRegressor
 from reloc.geometry import make_pose
 from reloc.methods import HRAPRMethod, load_method
+from reloc.methods.hrapr import HRAPRRegressor
 
 
 def _brute_force(q_feat, c_hat, bank_feat, bank_pos, radius):
