@@ -270,7 +270,7 @@ def _family_index(ood_family: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
     uniq, inv = np.unique(names, return_inverse=True)
     for u in uniq:
         if u not in NOT_OOD:
-            get_ood_family(u)  # raises for unknown names
+            get_ood_family(str(u))  # raises for unknown names
     return uniq, inv
 
 

@@ -1,13 +1,15 @@
 """Shared fixtures: one scene per family (built once) and a renderer that skips without GL."""
 
 import os
+import tempfile
+from pathlib import Path
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from synth_scenes import RenderingUnavailable, get_renderer, make_scene  # noqa: E402
+from synth_scenes import GenerateConfig, RenderingUnavailable, generate_dataset, get_renderer, make_scene  # noqa: E402
 
 SIZE = 48
 
@@ -53,8 +55,6 @@ def image_diff():
 @pytest.fixture(scope="session")
 def tiny_dataset(gl_ok, tmp_path_factory):
     """A small generated dataset (corridor train, 6 frames, 32 px, with depth), read-only."""
-    from synth_scenes import GenerateConfig, generate_dataset
-
     out = tmp_path_factory.mktemp("data") / "corridor_train"
     cfg = GenerateConfig(
         family="corridor",
@@ -68,3 +68,43 @@ def tiny_dataset(gl_ok, tmp_path_factory):
         progress=False,
     )
     return cfg, generate_dataset(cfg)
+
+
+def _tree_bytes(root) -> dict:
+    """{relative path: bytes} of every file under ``root`` (a dataset compared byte for byte)."""
+    root = Path(root)
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture
+def tree_bytes():
+    return _tree_bytes
+
+
+def _unwritable_dir(tmp_path):
+    """A directory this process cannot create files in, or None (root ignores permission bits)."""
+    candidates = []
+    if os.geteuid() != 0:
+        d = tmp_path / "readonly"
+        d.mkdir()
+        d.chmod(0o500)
+        candidates.append(d)
+    candidates.append(Path("/sys"))  # read-only for everyone, root included, on Linux
+    for d in candidates:
+        try:
+            fd, p = tempfile.mkstemp(dir=d)
+        except OSError:
+            return d
+        os.close(fd)
+        os.unlink(p)
+    return None
+
+
+@pytest.fixture
+def unwritable_dir(tmp_path):
+    d = _unwritable_dir(tmp_path)
+    if d is None:
+        pytest.skip("no unwritable directory available here")
+    yield d
+    if d.is_relative_to(tmp_path):
+        d.chmod(0o700)

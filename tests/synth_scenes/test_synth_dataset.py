@@ -6,8 +6,8 @@ import shutil
 import numpy as np
 import pytest
 
-from synth_scenes import SynthDataset, load_dataset
-from synth_scenes.dataset import FORMAT_NAME, FORMAT_VERSION
+from synth_scenes import SynthDataset, UnsafePathError, load_dataset
+from synth_scenes.dataset import FORMAT_NAME, FORMAT_VERSION, read_manifest
 
 
 def copy(src, tmp_path):
@@ -75,3 +75,79 @@ def test_errors(tiny_dataset, tmp_path):
     (d3 / "poses.txt").unlink()
     with pytest.raises(ValueError, match="no poses.txt"):
         load_dataset(d3)
+
+
+@pytest.mark.parametrize("bad", ["/etc/passwd", "../secret.png", "images/../../secret.png"])
+def test_manifest_names_outside_the_dataset_are_refused(tiny_dataset, tmp_path, bad):
+    _, root = tiny_dataset
+    d = copy(root, tmp_path)
+    (tmp_path / "secret.png").write_bytes((d / "images" / "000000.png").read_bytes())
+    edit_manifest(d, lambda m: m["frames"][2].update(name=bad))
+    with pytest.raises(UnsafePathError, match=r"manifest\.json: frame 2: refusing image name") as info:
+        load_dataset(d, load_images=False)
+    assert repr(bad) in str(info.value)
+
+
+@pytest.mark.parametrize("bad", ["/etc/passwd", "../secret.png"])
+def test_pose_file_names_outside_the_dataset_are_refused(tiny_dataset, tmp_path, bad):
+    _, root = tiny_dataset
+    d = copy(root, tmp_path)
+    lines = (d / "poses.txt").read_text().splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln.startswith("images/000001.png"))
+    lines[k] = lines[k].replace("images/000001.png", bad)
+    (d / "poses.txt").write_text("\n".join(lines) + "\n")
+    with pytest.raises(UnsafePathError, match=rf"poses\.txt:{k + 1}: refusing image name"):
+        load_dataset(d, load_images=False)
+
+
+@pytest.mark.parametrize(
+    "content, match",
+    [
+        ("[1, 2, 3]", "not a synth_scenes.dataset manifest \\(a JSON array"),
+        ('"text"', "not a synth_scenes.dataset manifest \\(a JSON string"),
+        ("null", "not a synth_scenes.dataset manifest \\(a JSON null"),
+        ('{\n  "format": \n}', r"manifest\.json:3: invalid JSON"),
+    ],
+)
+def test_wrong_shape_manifest(tmp_path, content, match):
+    (tmp_path / "manifest.json").write_text(content)
+    with pytest.raises(ValueError, match=match) as info:
+        load_dataset(tmp_path)
+    assert "AttributeError" not in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda m: m.update(frames=[1] * 6), "frame 0: record must be an object"),
+        (lambda m: m["frames"][4].pop("world_from_cam"), "frame 4: missing keys"),
+        (lambda m: m["frames"][1].update(name=7), "frame 1: name must be a string"),
+        (lambda m: m["frames"][1].update(level="high"), "frame 1: level must be a number"),
+        (lambda m: m["frames"][0].update(world_from_cam=[[1, 0], [0, 1]]), "frame 0: world_from_cam must be a 4x4"),
+        (lambda m: m.update(width="32"), "width must be a positive integer"),
+        (lambda m: m.update(intrinsics=[1, 2, 3]), "intrinsics must be a 3x3"),
+        (lambda m: m.update(scene=[1]), "scene must be an object"),
+        (lambda m: m.update(scene={"family": "castle"}), "invalid scene .*unknown scene family"),
+        (lambda m: m.update(num_frames="6"), "6 frames declared"),
+    ],
+)
+def test_malformed_manifest_fields_are_named(tiny_dataset, tmp_path, edit, match):
+    _, root = tiny_dataset
+    d = copy(root, tmp_path)
+    edit_manifest(d, edit)
+    with pytest.raises(ValueError, match=match):
+        load_dataset(d, load_images=False)
+
+
+def test_bom_and_non_utf8_manifest_name_file_and_line(tiny_dataset, tmp_path):
+    _, root = tiny_dataset
+    d = copy(root, tmp_path)
+    data = (d / "manifest.json").read_bytes()
+    (d / "manifest.json").write_bytes(b"\xef\xbb\xbf" + data)
+    with pytest.raises(ValueError, match=r"manifest\.json:1: .*byte-order mark"):
+        read_manifest(d)
+    lines = data.split(b"\n")
+    lines[5] = lines[5] + b" \xff"
+    (d / "manifest.json").write_bytes(b"\n".join(lines))
+    with pytest.raises(ValueError, match=r"manifest\.json:6: not UTF-8"):
+        read_manifest(d)

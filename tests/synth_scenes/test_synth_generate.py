@@ -3,12 +3,18 @@
 import json
 import logging
 import math
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
 
 from synth_scenes import GenerateConfig, generate_dataset, get_renderer, load_dataset, make_scene, read_pose_file
 from synth_scenes import generate as gen
+from synth_scenes.cli import main as cli_main
 
 
 def test_reader_round_trips_what_the_writer_wrote(tiny_dataset):
@@ -36,7 +42,7 @@ def test_reader_round_trips_what_the_writer_wrote(tiny_dataset):
 def test_rerun_skips_and_different_args_raise(tiny_dataset, monkeypatch, caplog):
     cfg, root = tiny_dataset
     stamp = (root / "manifest.json").stat().st_mtime_ns
-    monkeypatch.setattr(gen, "_render_all", lambda *a: pytest.fail("should have skipped"))
+    monkeypatch.setattr(gen, "_render_missing", lambda *a: pytest.fail("should have skipped"))
     with caplog.at_level(logging.INFO, logger="synth_scenes"):
         assert generate_dataset(cfg) == root
     assert "skipping" in caplog.text
@@ -53,7 +59,7 @@ def test_overwrite_and_refusals(gl_ok, tmp_path):
     new = GenerateConfig(family="room", frames=4, size=16, out=out, overwrite=True, progress=False)
     generate_dataset(new)
     assert len(load_dataset(out, load_images=False)) == 4
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]  # no temp/old dirs left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]  # no partial/old/lock left
     other = tmp_path / "notes"
     other.mkdir()
     (other / "keep.txt").write_text("precious")
@@ -64,24 +70,141 @@ def test_overwrite_and_refusals(gl_ok, tmp_path):
     assert (other / "keep.txt").read_text() == "precious"
 
 
-def test_interrupted_write_leaves_nothing_readable(gl_ok, tmp_path, monkeypatch):
+def small(out, **kw):
+    return GenerateConfig(
+        **{**dict(family="corridor", split="test", frames=12, size=16, seed=5, progress=False), **kw, "out": out}
+    )
+
+
+class Stop(Exception):
+    pass
+
+
+def test_interrupt_then_resume_is_byte_identical(gl_ok, tmp_path, tree_bytes):
+    ref = generate_dataset(small(tmp_path / "ref"))
     out = tmp_path / "ds"
-    calls = []
-    real = gen._write_frame
 
-    def flaky(*args):
-        calls.append(1)
-        if len(calls) == 3:
-            raise KeyboardInterrupt
-        real(*args)
+    def stop_after_5(done, total):
+        if done == 5:
+            raise Stop
 
-    monkeypatch.setattr(gen, "_write_frame", flaky)
-    with pytest.raises(KeyboardInterrupt):
-        generate_dataset(GenerateConfig(family="corridor", frames=6, size=16, out=out, progress=False))
+    with pytest.raises(Stop):
+        generate_dataset(small(out, depth=False), on_frame=stop_after_5)
     assert not out.exists()
-    assert list(tmp_path.iterdir()) == []  # temp dir removed
     with pytest.raises(FileNotFoundError):
         load_dataset(out)
+    partial = tmp_path / "ds.partial"
+    assert sorted(p.name for p in (partial / "images").iterdir()) == [f"{i:06d}.png" for i in range(5)]
+    assert not (tmp_path / ".ds.lock").exists()
+    calls = []
+    generate_dataset(small(out), on_frame=lambda done, total: calls.append(done))
+    assert calls == list(range(6, 13))  # only the 7 missing frames were rendered
+    assert tree_bytes(out) == tree_bytes(ref)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "ref"]
+
+
+def test_interrupted_ood_set_of_another_config_is_replaced(gl_ok, tmp_path, tree_bytes):
+    out = tmp_path / "ds"
+
+    def stop(done, total):
+        if done == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        generate_dataset(small(out, seed=9), on_frame=stop)
+    calls = []
+    generate_dataset(small(out), on_frame=lambda done, total: calls.append(done))
+    assert calls == list(range(1, 13))  # another config hash: nothing reused
+    assert tree_bytes(out) == tree_bytes(generate_dataset(small(tmp_path / "ref")))
+
+
+_SLOW_SCRIPT = """
+import sys, time
+from synth_scenes import GenerateConfig, generate_dataset
+cfg = GenerateConfig(family="corridor", split="test", frames=60, size=16, seed=5, out=sys.argv[1], progress=False)
+generate_dataset(cfg, on_frame=lambda done, total: time.sleep(0.03))
+"""
+
+
+def _wait_for_frames(folder, k, proc, timeout=60.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if folder.is_dir() and len([p for p in folder.iterdir() if p.suffix == ".png"]) >= k:
+            return
+        if proc.poll() is not None:
+            pytest.fail(f"generation ended (rc {proc.returncode}) before it could be interrupted")
+        time.sleep(0.01)
+    pytest.fail("no frames appeared")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_killed_subprocess_resumes_byte_identical(gl_ok, tmp_path, tree_bytes, sig):
+    out = tmp_path / "ds"
+    proc = subprocess.Popen([sys.executable, "-c", _SLOW_SCRIPT, str(out)], stderr=subprocess.PIPE, text=True)
+    _wait_for_frames(tmp_path / "ds.partial" / "images", 5, proc)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode != 0
+    if sig == signal.SIGTERM:
+        assert "Terminated" in err  # handled like Ctrl-C: raised as an exception, partial kept
+    assert not out.exists()
+    with pytest.raises(FileNotFoundError):
+        load_dataset(out)
+    have = len(list((tmp_path / "ds.partial" / "images").glob("*.png")))
+    assert 5 <= have < 60
+    cfg = GenerateConfig(family="corridor", split="test", frames=60, size=16, seed=5, out=out, progress=False)
+    calls = []
+    generate_dataset(cfg, on_frame=lambda done, total: calls.append(done))
+    assert len(calls) == 60 - have
+    ref = generate_dataset(GenerateConfig(**{**cfg.__dict__, "out": tmp_path / "ref"}))
+    assert tree_bytes(out) == tree_bytes(ref)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "ref"]
+
+
+def test_cli_sigterm_exits_143_and_resumes(gl_ok, tmp_path, tree_bytes):
+    out = tmp_path / "ds"
+    argv = ["generate", "--family", "room", "--split", "test", "--frames", "400", "--size", "16", "--out", str(out)]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "synth_scenes.cli", *argv, "--quiet"], stderr=subprocess.PIPE, text=True
+    )
+    _wait_for_frames(tmp_path / "ds.partial" / "images", 5, proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "terminated (rerun the same command to resume)" in err and "Traceback" not in err
+    assert cli_main([*argv, "--quiet"]) == 0
+    ref = tmp_path / "ref"
+    assert cli_main([*argv[:-1], str(ref), "--quiet"]) == 0
+    assert tree_bytes(out) == tree_bytes(ref)
+
+
+def test_stale_temp_dirs_of_dead_processes_are_cleaned(gl_ok, tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    for name in (f"ds.tmp-{dead.pid}", f"ds.old-{dead.pid}"):
+        (tmp_path / name / "images").mkdir(parents=True)
+    live = tmp_path / f"ds.tmp-{os.getpid()}"
+    live.mkdir()
+    generate_dataset(small(tmp_path / "ds", frames=2))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", live.name]
+
+
+def test_bad_outputs_fail_before_any_work(gl_ok, tmp_path, monkeypatch, unwritable_dir):
+    monkeypatch.setattr(gen, "make_scene", lambda *a: pytest.fail("work started"))
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ValueError, match="exists and is a file"):
+        generate_dataset(small(tmp_path / "file"))
+    with pytest.raises(ValueError, match="is a file, not a directory"):
+        generate_dataset(small(tmp_path / "file" / "ds"))
+    with pytest.raises(ValueError, match="cannot write to"):
+        generate_dataset(small(unwritable_dir / "ds"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_bad_levels_fail_before_anything_is_written(gl_ok, tmp_path):
+    with pytest.raises(ValueError, match="exceeds this corridor scene's maximum"):
+        generate_dataset(small(tmp_path / "ds", split="ood", ood="unseen", levels=(0.0, 1e3)))
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_ood_dataset_records_levels_and_distances(gl_ok, tmp_path):
@@ -118,14 +241,13 @@ def test_ood_dataset_records_levels_and_distances(gl_ok, tmp_path):
     assert lat.manifest["levels"] == list(make_scene("corridor").default_levels("lateral"))
 
 
-def test_workers_give_the_same_dataset(gl_ok, tmp_path):
-    common = dict(family="hall", split="test", frames=gen._CHUNK + 6, size=16, seed=2, progress=False)
-    a = load_dataset(generate_dataset(GenerateConfig(**common, out=tmp_path / "w1")))
-    b = load_dataset(generate_dataset(GenerateConfig(**common, workers=2, out=tmp_path / "w2")))
-    np.testing.assert_array_equal(a.images, b.images)
-    np.testing.assert_array_equal(a.world_from_cam, b.world_from_cam)
-    assert a.manifest["frames"] == b.manifest["frames"]
-    assert a.manifest["config_hash"] == b.manifest["config_hash"]
+def test_workers_and_shards_give_the_same_bytes(gl_ok, tmp_path, tree_bytes):
+    common = dict(family="hall", split="test", frames=gen._CHUNK + 6, size=16, seed=2, depth=True, progress=False)
+    a = generate_dataset(GenerateConfig(**common, out=tmp_path / "w1"))
+    b = generate_dataset(GenerateConfig(**common, workers=2, out=tmp_path / "w2"))
+    c = generate_dataset(GenerateConfig(**common, workers=2, shards=3, out=tmp_path / "w2s3"))
+    assert tree_bytes(a) == tree_bytes(b) == tree_bytes(c)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["w1", "w2", "w2s3"]
 
 
 def test_streams_differ_between_splits_and_are_seeded(scenes):
@@ -137,6 +259,22 @@ def test_streams_differ_between_splits_and_are_seeded(scenes):
     np.testing.assert_array_equal(test, test2)
 
 
+def test_ood_streams_come_from_names_not_positions(scenes, monkeypatch):
+    scene = scenes["corridor"]
+
+    def plan(**kw):
+        return gen.plan_frames(GenerateConfig(family="corridor", split="ood", frames=4, **kw), scene)
+
+    a = plan(ood="yaw", levels=(0.0, 0.2, 0.4))
+    b = plan(ood="yaw", levels=(0.4, 0.1, 0.2))  # another list: each level keeps its frames
+    np.testing.assert_array_equal(a.world_from_cam[4:8], b.world_from_cam[8:12])
+    np.testing.assert_array_equal(a.world_from_cam[8:12], b.world_from_cam[0:4])
+    reordered = dict(reversed(list(gen.OOD_FAMILIES.items())))
+    monkeypatch.setattr("synth_scenes.ood.OOD_FAMILIES", reordered)  # a family inserted or moved
+    np.testing.assert_array_equal(plan(ood="yaw", levels=(0.0, 0.2, 0.4)).world_from_cam, a.world_from_cam)
+    assert not np.allclose(plan(ood="pitch", levels=(0.0, 0.2, 0.4)).world_from_cam, a.world_from_cam)
+
+
 @pytest.mark.parametrize(
     "kwargs, match",
     [
@@ -145,11 +283,24 @@ def test_streams_differ_between_splits_and_are_seeded(scenes):
         (dict(split="ood", ood="fog"), "needs ood"),
         (dict(ood="yaw"), "only apply"),
         (dict(split="ood", ood="yaw", levels=()), "non-empty"),
-        (dict(frames=0), "frames"),
+        (dict(split="ood", ood="yaw", levels=(0.1, 0.1)), "distinct"),
+        (dict(split="ood", ood="yaw", levels=(-0.1,)), "yaw level must be a finite number >= 0"),
+        (dict(split="ood", ood="light", levels=(1.0, 0.0)), "light_scale must be in"),
+        (dict(split="ood", ood="yaw", levels=tuple(range(101))), "at most 100"),
+        (dict(split="ood", ood="yaw", levels=(0, 1), frames=60_000), r"frames x levels = 60000 x 2 exceeds"),
+        (dict(frames=0), r"frames must be an integer in \[1, 100000\]"),
+        (dict(frames=100_000_000), r"frames must be an integer in \[1, 100000\], got 100000000"),
+        (dict(frames=2.5), "frames must be an integer"),
         (dict(size=4), "size"),
         (dict(size=(32, 16, 8)), "size"),
         (dict(workers=0), "workers"),
+        (dict(shards=0), "shards"),
+        (dict(executor="dask"), "executor must be one of"),
+        (dict(address="auto"), "only for executor 'ray'"),
+        (dict(executor="ray", address="nowhere"), "HOST:PORT"),
+        (dict(retries=-1), "retries"),
         (dict(yfov=0), "yfov"),
+        (dict(seed=-1), "seed"),
         (dict(family="castle"), "unknown scene family"),
         (dict(params={"width": -1.0}), "width"),
         (dict(lighting="disco"), "lighting"),
@@ -162,9 +313,11 @@ def test_config_validation(kwargs, match):
 
 def test_config_hash_ignores_execution_fields():
     a = GenerateConfig(family="room", frames=3)
-    assert a.digest() == GenerateConfig(family="room", frames=3, workers=2, out="x", overwrite=True).digest()
+    same = GenerateConfig(family="room", frames=3, workers=2, out="x", overwrite=True, shards=4, retries=0)
+    assert a.digest() == same.digest()
     assert a.digest() != GenerateConfig(family="room", frames=3, seed=1).digest()
     assert a.digest() == GenerateConfig(family="room", frames=3, params={"landmarks": 0}).digest()
     assert GenerateConfig(size=(64, 32)).width == 64 and GenerateConfig(size=(64, 32)).height == 32
     assert json.dumps(a.identity())
+    assert a.identity()["split"] == "train" and "shards" not in a.identity()
     assert not math.isnan(GenerateConfig.preset("tiny").frames)

@@ -47,3 +47,35 @@ def test_comments_blank_lines_and_errors(tmp_path):
         write_pose_file(p, ["a b"], poses(1))
     with pytest.raises(ValueError, match="names"):
         write_pose_file(p, ["a", "b"], poses(1))
+
+
+@pytest.mark.parametrize("name", ["/etc/passwd", "../outside.png", "images/../../outside.png"])
+def test_reader_refuses_names_outside_the_root(tmp_path, name):
+    p = tmp_path / "poses.txt"
+    p.write_text(f"# header\nimages/000000.png 0 0 0 1 0 0 0\n{name} 1 2 3 1 0 0 0\n")
+    with pytest.raises(ValueError, match=r"poses\.txt:3: refusing image name") as info:
+        read_pose_file(p)
+    assert repr(name) in str(info.value)
+    with pytest.raises(ValueError, match="refusing image name"):
+        write_pose_file(tmp_path / "w.txt", [name], poses(1))
+    assert not (tmp_path / "w.txt").exists()
+
+
+def test_reader_checks_against_a_given_root(tmp_path):
+    (tmp_path / "sub").mkdir()
+    p = tmp_path / "sub" / "poses.txt"
+    p.write_text("../images/a.png 0 0 0 1 0 0 0\n")
+    with pytest.raises(ValueError, match="'..'"):
+        read_pose_file(p)
+    with pytest.raises(ValueError, match="'..'"):  # lexical '..' is refused whatever the root
+        read_pose_file(p, root=tmp_path)
+
+
+def test_bom_and_non_utf8_name_the_file_and_line(tmp_path):
+    p = tmp_path / "poses.txt"
+    p.write_bytes(b"\xef\xbb\xbfimg.png 1 2 3 1 0 0 0\n")
+    with pytest.raises(ValueError, match=r"poses\.txt:1: .*byte-order mark"):
+        read_pose_file(p)
+    p.write_bytes(b"# ok\nimg.png 1 2 3 1 0 0 0\n\xe9t\xe9.png 1 2 3 1 0 0 0\n")
+    with pytest.raises(ValueError, match=r"poses\.txt:3: not UTF-8"):
+        read_pose_file(p)
