@@ -78,6 +78,14 @@ def _check_n(n) -> int:
     return int(n)
 
 
+def _check_dataset_dir(root: Path) -> None:
+    """The input first (a clear message for a wrong DIR), before the output paths derived from it."""
+    if not root.exists():
+        raise FileNotFoundError(f"dataset directory not found: {root}")
+    if not root.is_dir():
+        raise ValueError(f"not a dataset directory: {root}")
+
+
 def _sheet_of(ds: SynthDataset, n: int, cols: int | None = None) -> tuple[np.ndarray, int]:
     idx = np.unique(np.linspace(0, len(ds) - 1, min(n, len(ds))).round().astype(int))
     images = np.stack([read_png_rgb(ds.image_paths[i]) for i in idx])
@@ -101,6 +109,7 @@ def write_contact_sheet(
     ``out`` defaults to ``<dataset_dir>/preview.png``; it is checked before anything is read.
     """
     n = _check_n(n)
+    _check_dataset_dir(Path(dataset_dir))
     out = check_output_file(Path(out) if out is not None else Path(dataset_dir) / "preview.png")
     ds = load_dataset(dataset_dir, load_images=False)
     sheet, k = _sheet_of(ds, n, cols)
@@ -260,6 +269,7 @@ def write_preview(
     (default ``<dataset_dir>/preview.png``); returns both paths. Output paths are checked first."""
     n = _check_n(n)
     root = Path(dataset_dir)
+    _check_dataset_dir(root)
     out = check_output_file(Path(out) if out is not None else root / "preview.html")
     png = check_output_file(Path(png) if png is not None else root / "preview.png")
     ds = load_dataset(root, load_images=False)

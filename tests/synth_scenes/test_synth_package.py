@@ -26,6 +26,14 @@ PUBLIC = {
     "SynthDataset",
     "write_pose_file",
     "read_pose_file",
+    "OODFamily",
+    "OOD_FAMILIES",
+    "get_ood_family",
+    "ood_labels",
+    "axis_distance",
+    "FreeSpaceError",
+    "UnsafePathError",
+    "resolve_inside",
 }
 
 

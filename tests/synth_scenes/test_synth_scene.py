@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from synth_scenes import FAMILIES, Scene, distance_to_trajectory, make_scene
+from synth_scenes import FAMILIES, FreeSpaceError, Scene, distance_to_trajectory, make_scene
 from synth_scenes.ood import OOD_FAMILIES
 
 FAMS = sorted(FAMILIES)
@@ -145,3 +145,38 @@ def test_landmarks_depend_on_seed(family):
     assert len(a.obstacles) == len(base.obstacles) + 4
     # landmarks keep the mapped path free
     assert np.all(a.free_space_contains(a.mapped_trajectory(30)[:, :3, 3]))
+
+
+@pytest.mark.parametrize("family", FAMS)
+def test_free_box_and_uniform_free_positions(scenes, family):
+    scene = scenes[family]
+    lo, hi = scene.free_box()
+    assert lo.shape == hi.shape == (3,) and np.all(lo < hi)
+    c = scene.params.clearance
+    (x0, x1), (z0, z1) = scene.bounds
+    np.testing.assert_allclose([lo[0], hi[0], lo[2], hi[2]], [x0 + c, x1 - c, z0 + c, z1 - c])
+    p = scene.sample_free_positions(2000, np.random.default_rng(0))
+    assert p.shape == (2000, 3) and np.all(scene.free_space_contains(p))
+    assert np.all(p >= lo) and np.all(p <= hi)
+    np.testing.assert_array_equal(p, scene.sample_free_positions(2000, np.random.default_rng(0)))
+    # uniform: the mean of each axis lies near the middle of the free box (obstacles shift it a little)
+    width = hi - lo
+    assert np.all(np.abs(p.mean(axis=0) - (lo + hi) / 2) < 0.1 * width), (p.mean(axis=0), (lo + hi) / 2)
+    # and the spread matches a uniform distribution's width / sqrt(12) within 15 %
+    np.testing.assert_allclose(p.std(axis=0), width / np.sqrt(12), rtol=0.15)
+
+
+def test_sample_free_positions_errors(scenes, monkeypatch):
+    scene = make_scene("room", decor_per_wall=0)
+    with pytest.raises(ValueError, match="positive integer"):
+        scene.sample_free_positions(0, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="Generator"):
+        scene.sample_free_positions(3, 0)
+    monkeypatch.setattr(scene, "free_space_contains", lambda p: np.zeros(len(p), dtype=bool))
+    with pytest.raises(FreeSpaceError, match=r"found only 0 of 3 free positions in \d+ uniform draws"):
+        scene.sample_free_positions(3, np.random.default_rng(0))
+
+
+def test_scene_needs_a_config():
+    with pytest.raises(ValueError, match="Scene needs a SceneConfig"):
+        FAMILIES["room"]({"family": "room"})
