@@ -16,8 +16,8 @@ the samples of another). :data:`OOD_FAMILIES` holds the registered ones, in a fi
 
 ``distance_m`` / ``distance_deg`` are :func:`synth_scenes.distance_to_trajectory`'s outputs. Offset
 levels are magnitudes: scenes draw a random sign per pose and call :meth:`OODFamily.apply` with the
-signed level. Level values of frames that are not in an OOD set are written ``"none"`` (train and
-test frames), which :func:`ood_labels` and :func:`axis_distance` treat as in distribution.
+signed level. Frames outside any OOD set (train and test frames) carry ``ood_family == "none"``,
+which :func:`ood_labels` and :func:`axis_distance` treat as in distribution (see :data:`NOT_OOD`).
 """
 
 from __future__ import annotations
