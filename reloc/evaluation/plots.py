@@ -21,6 +21,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
+from scipy.stats import rankdata
 
 from reloc.io import atomic_path
 from reloc.metrics import as_numpy, rescale_to_error, sparsification_curve
@@ -45,6 +46,19 @@ def save_figure(fig: Figure, path: str | os.PathLike) -> Path:
     return Path(path)
 
 
+def plottable(uncertainty: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Uncertainties that matplotlib can scale: unchanged, or their ranks (and True) when their range
+    overflows float64 arithmetic (e.g. +-1e308). Ranks keep the order, so every rank-based reading holds."""
+    u = np.asarray(uncertainty, dtype=np.float64)
+    if u.size == 0:
+        return u, False
+    with np.errstate(over="ignore", invalid="ignore"):
+        spread = float(np.max(u) - np.min(u))
+    if np.isfinite(spread) and np.all(np.abs(u) < 1e150):
+        return u, False
+    return rankdata(u), True
+
+
 def plot_uncertainty_vs_error(
     uncertainty: Any,
     error: Any,
@@ -63,6 +77,7 @@ def plot_uncertainty_vs_error(
     if keep is not None:
         keep = np.asarray(keep, dtype=bool)
         u, e = u[keep], e[keep]
+    u, ranked = plottable(u)
     fig = _figure()
     ax = fig.add_subplot()
     if e.size:
@@ -73,7 +88,7 @@ def plot_uncertainty_vs_error(
         ax.plot([lo, hi], [lo, hi], ls="--", lw=1, color="0.4", label="uncertainty = error")
         ax.legend(loc="upper left", fontsize=8)
     ax.set_xlabel(error_label)
-    ax.set_ylabel("uncertainty (rescaled to error)")
+    ax.set_ylabel("uncertainty rank (rescaled to error)" if ranked else "uncertainty (rescaled to error)")
     ax.set_title(f"{title} (n={e.size})" if title else f"n={e.size}", fontsize=9)
     return save_figure(fig, path)
 
@@ -132,6 +147,7 @@ def plot_trajectory(
     u = as_numpy(uncertainty, "uncertainty")
     if gt.ndim != 2 or gt.shape[1] != 3 or est.shape != gt.shape or u.shape != (gt.shape[0],):
         raise ValueError(f"need gt (N, 3), est (N, 3), uncertainty (N,); got {gt.shape}, {est.shape}, {u.shape}")
+    u, ranked = plottable(u)
     a, b = plane if plane is not None else top_down_axes(gt)
     fig = _figure((6.0, 5.0))
     ax = fig.add_subplot()
@@ -144,7 +160,7 @@ def plot_trajectory(
         lines.set_array(u[order])
         ax.add_collection(lines)
         ax.scatter(gt[:, a], gt[:, b], s=2, color="0.25", label="ground truth", zorder=3)
-        fig.colorbar(lines, ax=ax, label="uncertainty (higher = less certain)")
+        fig.colorbar(lines, ax=ax, label=f"uncertainty{' rank' if ranked else ''} (higher = less certain)")
         ax.autoscale_view()
         ax.legend(loc="best", fontsize=8, markerscale=4)
     ax.set_aspect("equal", adjustable="datalim")

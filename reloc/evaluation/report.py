@@ -23,6 +23,8 @@ import logging
 import math
 import os
 import re
+import shutil
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -30,9 +32,10 @@ from typing import Any
 import numpy as np
 
 from reloc.evaluation import plots
+from reloc.evaluation.html import report_html
 from reloc.evaluation.protocol import average_over_scenes
 from reloc.evaluation.tables import scene_order, write_tables
-from reloc.io import atomic_write_text
+from reloc.io import atomic_write_text, check_output_dir
 
 __all__ = ["write_report", "metrics_json", "slug"]
 
@@ -131,23 +134,35 @@ def write_report(
 ) -> Path:
     """Write the report of ``{method: {scene: metrics}}`` into ``out_dir``; returns ``out_dir``.
 
-    Every file is written atomically. ``figures=False`` skips the PNGs (the slow part).
+    Everything (JSON, tables, per-image CSVs, figures, ``report.html``) is first written into a staging
+    folder inside ``out_dir``; only when all of it exists are the files moved into place, so a failure
+    (a figure that cannot be drawn, a full disk) leaves no partial report. ``figures=False`` skips the
+    PNGs (the slow part).
     """
     if not results or not any(results.values()):
         raise ValueError("write_report: no results to write")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = check_output_dir(out_dir, "report folder")
     scenes = list(scenes) if scenes is not None else scene_order(results)
-    atomic_write_text(out_dir / "metrics.json", json.dumps(metrics_json(results, scenes), indent=2) + "\n")
-    write_tables(results, out_dir, scenes)
-    for method, per_scene in results.items():
-        for scene in scenes:
-            m = per_scene.get(scene)
-            if m is None or "per_image" not in m:
-                continue
-            csv_path = out_dir / "per_image" / slug(method) / f"{slug(scene)}.csv"
-            atomic_write_text(csv_path, _per_image_csv(m["per_image"]))
-            if figures:
-                _figures(method, scene, m, out_dir / "figures" / slug(method))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=".report-", dir=out_dir))
+    try:
+        atomic_write_text(stage / "metrics.json", json.dumps(metrics_json(results, scenes), indent=2) + "\n")
+        write_tables(results, stage, scenes)
+        pictures: dict[str, list[Path]] = {}
+        for method, per_scene in results.items():
+            for scene in scenes:
+                m = per_scene.get(scene)
+                if m is None or "per_image" not in m:
+                    continue
+                atomic_write_text(stage / "per_image" / slug(method) / f"{slug(scene)}.csv", _per_image_csv(m["per_image"]))
+                if figures:
+                    pictures[f"{method} – {scene}"] = _figures(method, scene, m, stage / "figures" / slug(method))
+        atomic_write_text(stage / "report.html", report_html(results, scenes, stage, pictures))
+        for src in sorted(p for p in stage.rglob("*") if p.is_file()):
+            dst = out_dir / src.relative_to(stage)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(src, dst)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
     logger.info("wrote report to %s", out_dir)
     return out_dir

@@ -9,32 +9,8 @@ from reloc.cli import main as cli
 
 
 @pytest.fixture(scope="module")
-def datasets(tmp_path_factory):
-    from synth_scenes import GenerateConfig, RenderingUnavailable, generate_dataset
-
-    root = tmp_path_factory.mktemp("data")
-    try:
-        train = generate_dataset(
-            GenerateConfig(
-                family="corridor", split="train", frames=48, size=32, seed=0, out=root / "train", progress=False
-            )
-        )
-        ood = generate_dataset(
-            GenerateConfig(
-                family="corridor",
-                split="ood",
-                ood="yaw",
-                levels=(0.0, 1.0),
-                frames=6,
-                size=32,
-                seed=1,
-                out=root / "yaw",
-                progress=False,
-            )
-        )
-    except RenderingUnavailable as e:  # pragma: no cover
-        pytest.skip(str(e))
-    return train, ood
+def datasets(tiny_data):
+    return tiny_data["train"], tiny_data["yaw"]
 
 
 def test_train_score_evaluate(tmp_path, datasets):
@@ -117,6 +93,12 @@ def test_train_is_reproducible(tmp_path, datasets):
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
 
 
-def test_bad_arguments_give_clear_errors(tmp_path, capsys):
-    assert cli(["train", "--data", str(tmp_path / "missing"), "--preset", "tiny"]) == 2
-    assert cli(["train", "--data", str(tmp_path), "--preset", "nope"]) == 2
+def test_any_registered_method_trains_and_scores(tmp_path, datasets):
+    train, ood = datasets
+    ckpt = tmp_path / "bpn.pt"
+    argv = ["train", "--data", str(train), "--method", "bpn", "--preset", "tiny", "--iterations", "10",
+            "--option", "passes=5", "--out", str(ckpt), "--no-progress"]
+    assert cli(argv) == 0
+    assert cli(["score", "--checkpoint", str(ckpt), "--data", str(ood), "--out", str(tmp_path / "s")]) == 0
+    data = np.load(tmp_path / "s" / "samples.npz")
+    assert data["samples"].shape == (12, 5, 4, 4) and np.isfinite(data["uncertainty"]).all()
