@@ -169,7 +169,9 @@ class EfficientNetLite0Features(nn.Module):
         return self.net(self.norm(x))
 
 
-def map_state_dict_by_order(source: dict[str, torch.Tensor], target: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+def map_state_dict_by_order(
+    source: dict[str, torch.Tensor], target: dict[str, torch.Tensor]
+) -> dict[str, torch.Tensor]:
     """Rename ``source``'s tensors to ``target``'s keys, pairing them in order; every shape must match.
 
     For two definitions of the same architecture that register their modules in the same order."""

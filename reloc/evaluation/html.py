@@ -77,12 +77,15 @@ def page(title: str, body: str) -> str:
 
 def _img(path: Path) -> str:
     data = base64.b64encode(path.read_bytes()).decode("ascii")
-    return (f"<figure><img alt='{html.escape(path.stem)}' src='data:image/png;base64,{data}'>"
-            f"<figcaption>{html.escape(path.stem)}</figcaption></figure>")
+    return (
+        f"<figure><img alt='{html.escape(path.stem)}' src='data:image/png;base64,{data}'>"
+        f"<figcaption>{html.escape(path.stem)}</figcaption></figure>"
+    )
 
 
-def report_html(results: Mapping[str, Mapping[str, Any]], scenes: Sequence[str], root: Path,
-                pictures: Mapping[str, Sequence[Path]]) -> str:
+def report_html(
+    results: Mapping[str, Mapping[str, Any]], scenes: Sequence[str], root: Path, pictures: Mapping[str, Sequence[Path]]
+) -> str:
     """``report.html``: the Markdown tables of the report and, per (method, scene), its figures (PNG files
     under ``root``, embedded as data URIs)."""
     body = [markdown_to_html(format_markdown(dict(results), list(scenes)))]

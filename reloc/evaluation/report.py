@@ -154,7 +154,9 @@ def write_report(
                 m = per_scene.get(scene)
                 if m is None or "per_image" not in m:
                     continue
-                atomic_write_text(stage / "per_image" / slug(method) / f"{slug(scene)}.csv", _per_image_csv(m["per_image"]))
+                atomic_write_text(
+                    stage / "per_image" / slug(method) / f"{slug(scene)}.csv", _per_image_csv(m["per_image"])
+                )
                 if figures:
                     pictures[f"{method} – {scene}"] = _figures(method, scene, m, stage / "figures" / slug(method))
         atomic_write_text(stage / "report.html", report_html(results, scenes, stage, pictures))

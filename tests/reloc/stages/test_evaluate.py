@@ -68,10 +68,31 @@ def test_trains_predicts_reports_per_axis_then_reloads(tiny_data, tmp_path):
 
 
 def test_command_line_with_method_options(tiny_data, tmp_path, capsys):
-    argv = ["evaluate", "--data", str(tiny_data["test"]), "--methods", "hrapr", "bpn", "--train",
-            str(tiny_data["train"]), "--preset", "tiny", "--iterations", "10", "--samples", "4",
-            "--option", "hrapr.radius=0.5", "bpn.passes=6", "--out", str(tmp_path / "cli"), "--no-figures",
-            "--no-progress", "--device", "cpu"]
+    argv = [
+        "evaluate",
+        "--data",
+        str(tiny_data["test"]),
+        "--methods",
+        "hrapr",
+        "bpn",
+        "--train",
+        str(tiny_data["train"]),
+        "--preset",
+        "tiny",
+        "--iterations",
+        "10",
+        "--samples",
+        "4",
+        "--option",
+        "hrapr.radius=0.5",
+        "bpn.passes=6",
+        "--out",
+        str(tmp_path / "cli"),
+        "--no-figures",
+        "--no-progress",
+        "--device",
+        "cpu",
+    ]
     assert cli(argv) == 0
     assert "hrapr" in capsys.readouterr().out
     assert load_method(tmp_path / "cli" / "checkpoints" / "hrapr.pt").radius == 0.5

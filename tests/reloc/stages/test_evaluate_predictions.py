@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import json
-import logging
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from reloc.cli import main as cli_main
-from reloc.commands import evaluate_predictions as cmd
+from reloc.stages import evaluate_predictions as cmd
 from reloc.datasets.pose_files import write_pose_file, write_uncertainty_file
 
 REQUIRED = ("n", "median_translation_m", "median_rotation_deg", "spearman_translation", "spearman_rotation")
@@ -79,7 +78,7 @@ def test_folder_of_scenes_gives_per_scene_and_average(tmp_path):
     assert all(k in m["scenes"]["a"] for k in REQUIRED)
 
 
-def test_mismatched_image_names_fail_with_named_images(tmp_path, caplog):
+def test_mismatched_image_names_fail_with_named_images(tmp_path, capsys):
     write_scene(tmp_path, "shop")
     u = tmp_path / "shop_uncertainty.txt"
     u.write_text(u.read_text().replace("seq0/frame00000.png", "seq0/frame99999.png"))
@@ -95,9 +94,10 @@ def test_mismatched_image_names_fail_with_named_images(tmp_path, caplog):
         str(tmp_path / "out"),
         "--no-figures",
     ]
-    with caplog.at_level(logging.ERROR):
-        assert cli_main(args) == 2
-    assert "seq0/frame00000.png" in caplog.text and "seq0/frame99999.png" in caplog.text
+    assert cli_main(args) == 2
+    err = capsys.readouterr().err
+    assert "seq0/frame00000.png" in err and "seq0/frame99999.png" in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not (tmp_path / "out" / "metrics.json").exists()
 
 

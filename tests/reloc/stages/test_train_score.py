@@ -96,8 +96,22 @@ def test_train_is_reproducible(tmp_path, datasets):
 def test_any_registered_method_trains_and_scores(tmp_path, datasets):
     train, ood = datasets
     ckpt = tmp_path / "bpn.pt"
-    argv = ["train", "--data", str(train), "--method", "bpn", "--preset", "tiny", "--iterations", "10",
-            "--option", "passes=5", "--out", str(ckpt), "--no-progress"]
+    argv = [
+        "train",
+        "--data",
+        str(train),
+        "--method",
+        "bpn",
+        "--preset",
+        "tiny",
+        "--iterations",
+        "10",
+        "--option",
+        "passes=5",
+        "--out",
+        str(ckpt),
+        "--no-progress",
+    ]
     assert cli(argv) == 0
     assert cli(["score", "--checkpoint", str(ckpt), "--data", str(ood), "--out", str(tmp_path / "s")]) == 0
     data = np.load(tmp_path / "s" / "samples.npz")
