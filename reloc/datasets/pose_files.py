@@ -14,8 +14,9 @@ Uncertainty file::
 
     <image> <value>
 
-Malformed lines (wrong field count, non-numbers, NaN/inf, zero quaternion) raise ``ValueError`` naming
-the file and line number; a missing file raises ``FileNotFoundError`` naming the path.
+Files are UTF-8 without a byte-order mark. Malformed input (a BOM, bytes that are not UTF-8, a wrong
+field count, non-numbers, NaN/inf, a zero quaternion) raises ``ValueError`` naming the file and line
+number; a missing file raises ``FileNotFoundError`` naming the path.
 """
 
 from __future__ import annotations
@@ -29,11 +30,13 @@ from pathlib import Path
 import numpy as np
 
 from reloc.datasets.conventions import centre_quaternion_from_world_from_cam, world_from_cam_from_centre_quaternion
+from reloc.datasets.paths import read_text
 from reloc.io import atomic_write_text
 
 __all__ = [
     "iter_records",
     "parse_floats",
+    "read_pose_records",
     "read_pose_file",
     "write_pose_file",
     "read_uncertainty_file",
@@ -61,25 +64,24 @@ def iter_records(
 ) -> Iterator[tuple[int, list[str]]]:
     """Yield ``(line_number, fields)`` for each data line of a text file.
 
+    The file must be UTF-8 without a byte-order mark (``ValueError`` naming the file and line).
     Blank lines and lines starting with ``#`` are skipped, as are the first ``skip_lines`` lines
     (headers). Fields are split on whitespace (and commas if ``commas``). A line with a field count
     other than ``n_fields`` raises ``ValueError`` naming the file, the line number and ``layout``.
     """
     path = _existing_file(path, what)
-    with path.open("r", encoding="utf-8") as f:
-        for lineno, line in enumerate(f, start=1):
-            if lineno <= skip_lines:
-                continue
-            stripped = line.strip()
-            if not stripped or stripped.startswith("#"):
-                continue
-            fields = [p for p in (_COMMA_OR_SPACE.split(stripped) if commas else stripped.split()) if p]
-            if len(fields) != n_fields:
-                expect = f" '{layout}'" if layout else ""
-                raise ValueError(
-                    f"{path}:{lineno}: expected {n_fields} fields{expect}, got {len(fields)}: {stripped!r}"
-                )
-            yield lineno, fields
+    for lineno, line in enumerate(read_text(path).split("\n"), start=1):
+        if lineno <= skip_lines:
+            continue
+        stripped = line.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        fields = [p for p in (_COMMA_OR_SPACE.split(stripped) if commas else stripped.split()) if p]
+        if len(fields) != n_fields:
+            expect = f" '{layout}'" if layout else ""
+            shown = stripped if len(stripped) <= 80 else stripped[:77] + "..."
+            raise ValueError(f"{path}:{lineno}: expected {n_fields} fields{expect}, got {len(fields)}: {shown!r}")
+        yield lineno, fields
 
 
 def parse_floats(fields: Sequence[str], path: str | os.PathLike, lineno: int) -> list[float]:
@@ -93,23 +95,32 @@ def parse_floats(fields: Sequence[str], path: str | os.PathLike, lineno: int) ->
     return values
 
 
-def read_pose_file(path: str | os.PathLike) -> tuple[list[str], np.ndarray]:
-    """Read ``image x y z qw qx qy qz`` lines -> (names, world_from_cam (N, 4, 4) float64).
-
-    Names are returned as written (duplicates allowed: sampling methods write one line per sample).
-    """
+def read_pose_records(path: str | os.PathLike) -> tuple[list[str], np.ndarray, list[int]]:
+    """Read ``image x y z qw qx qy qz`` lines -> (names, world_from_cam (N, 4, 4) float64, line numbers)."""
     names: list[str] = []
     rows: list[list[float]] = []
+    linenos: list[int] = []
     for lineno, fields in iter_records(path, 8, layout="image x y z qw qx qy qz"):
         values = parse_floats(fields[1:], path, lineno)
         if math.sqrt(sum(v * v for v in values[3:])) < 1e-8:
             raise ValueError(f"{path}:{lineno}: zero quaternion")
         names.append(fields[0])
         rows.append(values)
+        linenos.append(lineno)
     if not rows:
-        return names, np.zeros((0, 4, 4))
+        return names, np.zeros((0, 4, 4)), linenos
     arr = np.asarray(rows, dtype=np.float64)
-    return names, world_from_cam_from_centre_quaternion(arr[:, :3], arr[:, 3:], "world_from_cam")
+    # the one conversion: x y z = camera centre, q = camera->world rotation
+    return names, world_from_cam_from_centre_quaternion(arr[:, :3], arr[:, 3:], "world_from_cam"), linenos
+
+
+def read_pose_file(path: str | os.PathLike) -> tuple[list[str], np.ndarray]:
+    """Read ``image x y z qw qx qy qz`` lines -> (names, world_from_cam (N, 4, 4) float64).
+
+    Names are returned as written (duplicates allowed: sampling methods write one line per sample).
+    """
+    names, world_from_cam, _ = read_pose_records(path)
+    return names, world_from_cam
 
 
 def write_pose_file(

@@ -3,22 +3,25 @@
 Used by the ambiguous-relocalization (:mod:`reloc.datasets.ambiguous_reloc`) and the VaPoR ceiling
 (:mod:`reloc.datasets.vapor_ceiling`) loaders, whose pose files hold ``seq_id frame_id`` followed by
 a camera centre and a scalar-first quaternion (in a per-format column order and rotation frame,
-stated by each loader module).
+stated by each loader module). Image names are built from the sequence folder and the frame id and
+resolved inside the split folder (:func:`reloc.datasets.paths.image_path`).
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from reloc.datasets.conventions import world_from_cam_from_centre_quaternion
+from reloc.datasets.paths import check_folder_name, find_folder, image_path, scene_folder
 from reloc.datasets.pose_dataset import PoseDataset
 from reloc.datasets.pose_files import iter_records, parse_floats
 
-__all__ = ["load_sequence_split", "read_frame_poses"]
+__all__ = ["SequenceLayout", "load_sequence_split", "read_frame_poses"]
 
 
 def read_frame_poses(
@@ -51,44 +54,71 @@ def read_frame_poses(
     return frame_ids, world_from_cam_from_centre_quaternion(arr[:, centre], arr[:, quaternion], quaternion_frame)
 
 
+@dataclass(frozen=True)
+class SequenceLayout:
+    """How one dataset lays out ``<split>/<seq>/``.
+
+    label: dataset name in errors; kind: registry key; is_sequence: which sub-folders of the split
+    folder are sequences (sorted by name); pose_file: template with ``{seq}``, relative to the sequence
+    folder; image_dirs: the image sub-folder of a sequence, first existing one wins (spellings differ
+    between a dataset's README and its authors' code); image_file: template with ``{frame}`` (frame id);
+    split_ignore_case: find ``Train`` for ``train``; camera_axes: see :data:`reloc.datasets.CAMERA_AXES`.
+    """
+
+    label: str
+    kind: str
+    is_sequence: Callable[[Path], bool]
+    pose_file: str
+    image_dirs: Sequence[str]
+    image_file: str
+    read_poses: Callable[[Path], tuple[list[int], np.ndarray]]
+    split_ignore_case: bool = False
+    camera_axes: str = "unknown"
+
+
 def load_sequence_split(
     root: str | os.PathLike,
-    scene: str,
+    scene: str | None,
     split: str,
+    layout: SequenceLayout,
     *,
-    label: str,
-    kind: str,
-    is_sequence: Callable[[Path], bool],
-    no_sequences: str,
-    pose_file: str,
-    image_name: str,
-    read_poses: Callable[[Path], tuple[list[int], np.ndarray]],
+    intrinsics: np.ndarray | None = None,
+    intrinsics_size: tuple[int, int] | None = None,
 ) -> PoseDataset:
     """Load ``<root>/<scene>/<split>/<seq>/`` with one pose file per sequence folder. -> :class:`PoseDataset`.
 
-    label: dataset name in the "not found" errors; is_sequence: which sub-folders of the split folder
-    are sequences (sorted by name); no_sequences: error message (``{split_dir}`` substituted) when none
-    is; pose_file / image_name: templates with ``{seq}`` (and ``{frame}``, the frame id) relative to
-    the sequence / split folder; the image name is the dataset's image name.
-    """
-    root = Path(root)
-    if not root.is_dir():
-        raise FileNotFoundError(f"{label} root not found: {root}")
-    scene_dir = root / scene
-    if not scene_dir.is_dir():
-        raise FileNotFoundError(f"{label} scene not found: {scene_dir}")
-    split_dir = scene_dir / split
-    if not split_dir.is_dir():
-        raise FileNotFoundError(f"{label} split folder not found: {split_dir}")
-    seq_dirs = sorted(p for p in split_dir.iterdir() if is_sequence(p))
+    Image names are ``<seq>/<image_dir>/<image_file>`` relative to the split folder."""
+    scene_dir = scene_folder(root, scene, layout.label)
+    check_folder_name(split, f"{layout.label} split")
+    split_dir = find_folder(scene_dir, split, ignore_case=layout.split_ignore_case)
+    if split_dir is None:
+        there = sorted(p.name for p in scene_dir.iterdir() if p.is_dir())
+        raise FileNotFoundError(
+            f"{layout.label} split folder not found: {scene_dir / split} (folders there: {', '.join(there) or 'none'})"
+        )
+    seq_dirs = sorted(p for p in split_dir.iterdir() if p.is_dir() and layout.is_sequence(p))
     if not seq_dirs:
-        raise FileNotFoundError(no_sequences.format(split_dir=split_dir))
+        raise FileNotFoundError(f"{layout.label}: no sequence folders with {layout.pose_file} under {split_dir}")
     names, paths, poses = [], [], []
     for seq_dir in seq_dirs:
-        frame_ids, world_from_cam = read_poses(seq_dir / pose_file.format(seq=seq_dir.name))
+        pose_path = seq_dir / layout.pose_file.format(seq=seq_dir.name)
+        frame_ids, world_from_cam = layout.read_poses(pose_path)
+        image_dir = next((d for d in layout.image_dirs if (seq_dir / d).is_dir()), layout.image_dirs[0])
         for frame_id in frame_ids:
-            rel = image_name.format(seq=seq_dir.name, frame=frame_id)
+            rel = f"{seq_dir.name}/{image_dir}/{layout.image_file.format(frame=frame_id)}"
             names.append(rel)
-            paths.append(split_dir / rel)
+            paths.append(image_path(split_dir, rel, source=str(pose_path)))
         poses.append(world_from_cam)
-    return PoseDataset(names, np.concatenate(poses), scene=scene, split=split, image_paths=paths, kind=kind)
+    if not names:
+        raise ValueError(f"{layout.label}: the pose files under {split_dir} list no frames")
+    return PoseDataset(
+        names,
+        np.concatenate(poses),
+        scene=scene_dir.name,
+        split=split,
+        image_paths=paths,
+        kind=layout.kind,
+        intrinsics=intrinsics,
+        intrinsics_size=intrinsics_size,
+        camera_axes=layout.camera_axes,
+    )

@@ -4,9 +4,11 @@
 ``world_from_cam`` (N, 4, 4), ``intrinsics`` and ``meta``, a dict of per-frame arrays (``split``,
 ``ood_family``, ``level``, ``distance_m``, ``distance_deg``, ``name``, ...) and ``image_paths``.
 
-**Pose convention**: ``world_from_cam`` already (camera-to-world); used unchanged. The per-frame
-meta arrays (and the intrinsics, broadcast per frame) are kept in :attr:`PoseDataset.meta`; image
-names are ``meta["name"]`` (the dataset's own ``poses.txt`` names).
+**Pose convention**: ``world_from_cam`` already (camera-to-world); used unchanged. Camera axes:
+OpenGL (x right, y up, looking along -z; ``docs/synth_scenes.md``). The per-frame meta arrays are kept
+in :attr:`PoseDataset.meta` (so the evaluation's per-OOD-axis labels work), the intrinsics in
+:attr:`PoseDataset.intrinsics`; image names are ``meta["name"]`` (the dataset's own ``poses.txt``
+names, which ``synth_scenes.load_dataset`` resolves inside the folder).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from reloc.datasets.paths import check_folder_name
 from reloc.datasets.pose_dataset import PoseDataset
 
 __all__ = ["load_synthetic"]
@@ -44,6 +47,10 @@ def load_synthetic(
     lazily from their files unless ``in_memory`` (or the loader gives no paths).
     """
     root = Path(root)
+    if scene is not None:
+        check_folder_name(scene, "synthetic scene")
+    if split not in (None, "all"):
+        check_folder_name(split, "synthetic split")
     directory = root / scene if scene else root
     if not directory.is_dir():
         raise FileNotFoundError(f"synthetic dataset folder not found: {directory}")
@@ -59,11 +66,6 @@ def load_synthetic(
     n = world_from_cam.shape[0]
     meta = {k: np.asarray(v) for k, v in dict(getattr(data, "meta", {}) or {}).items()}
     intrinsics = getattr(data, "intrinsics", None)
-    if intrinsics is not None:
-        K = np.asarray(intrinsics, dtype=np.float64)
-        meta.setdefault(
-            "intrinsics", K if (K.ndim == 3 and K.shape[0] == n) else np.broadcast_to(K, (n, *K.shape[-2:]))
-        )
     names = [str(x) for x in meta["name"]] if "name" in meta else [f"{i:06d}" for i in range(n)]
     images = getattr(data, "images", None)
     paths = list(getattr(data, "image_paths", None) or []) or None
@@ -76,6 +78,8 @@ def load_synthetic(
         images=None if images is None else np.asarray(images),
         meta=meta,
         kind="synthetic",
+        intrinsics=None if intrinsics is None else np.asarray(intrinsics, dtype=np.float64),
+        camera_axes="opengl",
     )
     if split in (None, "all") or whole_folder:
         return dataset

@@ -1,11 +1,11 @@
 """The ceiling / camera-rig set of VaPoR (Zangeneh et al., "A Probabilistic Framework for Visual
-Localization in Ambiguous Scenes", ICRA 2023), called ``Rig`` in the authors' code.
+Localization in Ambiguous Scenes", ICRA 2023), called ``Rig`` in the authors' code
+(``efreidun/vapor``, released as ``ceiling.zip``). Registry kind ``vapor_ceiling`` (alias ``ceiling``).
 
 An upward-looking camera on a mobile rig sees a repetitive ceiling, so many places look alike.
 
-**Assumed layout** (reconstructed from the public VaPoR code: its ``read_poses(..., "Rig")``,
-``compute_scene_dims`` (which globs ``**/poses.txt``) and its PoseNet export script, which writes
-image paths ``<split>/<seq>/images/<frame:06d>.jpg``; no dataset description is published)::
+Layout (the authors' ``Rig`` dataset class: every sub-folder of the split folder is a sequence with a
+``poses.txt``; images ``<seq>/images/<frame:06d>.jpg``)::
 
     <root>/<scene>/train/<seq>/poses.txt
     <root>/<scene>/train/<seq>/images/000000.jpg
@@ -16,10 +16,11 @@ Each ``poses.txt`` line is whitespace separated::
 
     seq_id frame_id tx ty tz qw qx qy qz
 
-**Pose convention (assumed)**: ``t`` is the camera centre in world coordinates and ``q`` (scalar
-first) the **camera-to-world** rotation (VaPoR feeds these rotations to the same camera-to-world
-pipeline as 7-Scenes). Image names are ``<seq>/images/<frame_id:06d>.jpg`` relative to the split
-folder. Every sub-folder of the split folder that holds a ``poses.txt`` is one sequence.
+**Pose convention (stated by the VaPoR README)**: "the camera pose (camera-to-world point
+transformation)": ``t`` is the camera centre in world coordinates and ``q`` (scalar first) the
+camera-to-world rotation, so each line is ``world_from_cam``. Camera axes are not documented
+(``camera_axes="unknown"``). Image names are ``<seq>/images/<frame_id:06d>.jpg`` relative to the
+split folder (the authors build the folder name from ``seq_id``; the released folders are named so).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import os
 import numpy as np
 
 from reloc.datasets.pose_dataset import PoseDataset
-from reloc.datasets.sequences import load_sequence_split, read_frame_poses
+from reloc.datasets.sequences import SequenceLayout, load_sequence_split, read_frame_poses
 
 __all__ = ["load_vapor_ceiling", "read_rig_poses"]
 
@@ -45,17 +46,17 @@ def read_rig_poses(path: str | os.PathLike) -> tuple[list[int], np.ndarray]:
     )
 
 
-def load_vapor_ceiling(root: str | os.PathLike, scene: str, split: str = "test") -> PoseDataset:
+LAYOUT_SPEC = SequenceLayout(
+    label="ceiling (VaPoR rig)",
+    kind="vapor_ceiling",
+    is_sequence=lambda p: (p / "poses.txt").is_file(),
+    pose_file="poses.txt",
+    image_dirs=("images",),
+    image_file="{frame:06d}.jpg",
+    read_poses=read_rig_poses,
+)
+
+
+def load_vapor_ceiling(root: str | os.PathLike, scene: str | None, split: str = "test") -> PoseDataset:
     """Load one split (``train``/``test``) of one ceiling/rig scene. -> :class:`PoseDataset`."""
-    return load_sequence_split(
-        root,
-        scene,
-        split,
-        label="ceiling (VaPoR rig)",
-        kind="ceiling",
-        is_sequence=lambda p: (p / "poses.txt").is_file(),
-        no_sequences="no <seq>/poses.txt under {split_dir}",
-        pose_file="poses.txt",
-        image_name="{seq}/images/{frame:06d}.jpg",
-        read_poses=read_rig_poses,
-    )
+    return load_sequence_split(root, scene, split, LAYOUT_SPEC)

@@ -56,6 +56,22 @@ def test_malformed_pose_line_names_file_and_line(tmp_path, bad_line, message):
     assert f"{path}:3:" in str(info.value)
 
 
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        (b"\xef\xbb\xbfa.png 0 0 0 1 0 0 0\n", r"bad.txt:1: file starts with a UTF-8 byte-order mark"),
+        (b"a.png 0 0 0 1 0 0 0\n\xe9.png 0 0 0 1 0 0 0\n", r"bad.txt:2: not UTF-8 text \(byte 0xe9"),
+        (b"a.png 0 0 0 1 0 0 0\r\nb.png 0 0 0 1 0 0\r\n", r"bad.txt:2: expected 8 fields"),
+    ],
+)
+def test_encoding_and_shape_errors_name_file_and_line(tmp_path, content, message):
+    path = tmp_path / "bad.txt"
+    path.write_bytes(content)
+    with pytest.raises(ValueError, match=message) as info:
+        read_pose_file(path)
+    assert "\n" not in str(info.value)  # one line
+
+
 def test_missing_file_names_path(tmp_path):
     with pytest.raises(FileNotFoundError, match="nope.txt"):
         read_pose_file(tmp_path / "nope.txt")

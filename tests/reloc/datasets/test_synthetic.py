@@ -51,7 +51,8 @@ def test_split_selection_keeps_meta_and_images(fake_synth, tmp_path):
     assert ds.names == ("f2", "f4") and ds.scene == "room" and ds.split == "test"
     np.testing.assert_allclose(ds.world_from_cam[:, 0, 3], [2, 4])
     np.testing.assert_allclose(ds.meta["distance_m"], [0.1, 0.3])
-    assert ds.meta["intrinsics"].shape == (2, 3, 3)
+    np.testing.assert_allclose(ds.intrinsics, np.eye(3))
+    assert ds.camera_axes == "opengl" and "split" in ds.meta  # the OOD labels stay with the frames
     np.testing.assert_array_equal(ds.load_image(1), np.arange(60, dtype=np.uint8).reshape(5, 2, 2, 3)[4])
     ood = load_pose_dataset("synthetic", tmp_path, "room", "ood")
     assert list(ood.meta["ood_family"]) == ["lighting"]
@@ -66,6 +67,8 @@ def test_one_folder_per_split(fake_synth, tmp_path):
 
 def test_unknown_split_and_missing_folder(fake_synth, tmp_path):
     (tmp_path / "room").mkdir()
+    with pytest.raises(ValueError, match="single folder name"):
+        load_pose_dataset("synthetic", tmp_path, "../room", "test")
     with pytest.raises(ValueError, match="available"):
         load_pose_dataset("synthetic", tmp_path, "room", "val")
     with pytest.raises(FileNotFoundError, match="hall"):

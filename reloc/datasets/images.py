@@ -1,0 +1,95 @@
+"""Dataset image files: reading them (RGB uint8) and fitting them, once, to a model's input size.
+
+Real datasets ship large images (7-Scenes 640 x 480, Cambridge 1920 x 1080, the ambiguous set
+540 x 960), while the models see ``image_size`` px crops after resizing the shorter edge to
+``resize_shorter`` (:func:`reloc.posemodel.prepare_images`, METHOD.md §6). :func:`fit_square`
+applies that same resize once, when a dataset is loaded, and keeps the central
+``resize_shorter`` x ``resize_shorter`` square, so all images of a split stack into one uint8 array
+and the model's own preprocessing then only crops. (Training random crops therefore stay inside
+the central square.) :func:`fit_square_intrinsics` moves a camera matrix with the image.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from reloc.posemodel import prepare_images
+
+__all__ = ["read_image", "fit_square", "fit_square_intrinsics", "check_intrinsics"]
+
+
+def _import_cv2():
+    try:
+        import cv2  # noqa: PLC0415 - OpenCV is only needed when image files are read
+    except ImportError as e:  # pragma: no cover - depends on the environment
+        raise ImportError("reading dataset images needs OpenCV: pip install opencv-python-headless") from e
+    return cv2
+
+
+def read_image(path: str | os.PathLike) -> np.ndarray:
+    """An image file as uint8 (H, W, 3) RGB. ``FileNotFoundError`` / ``ValueError`` naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"image not found: {path}")
+    cv2 = _import_cv2()
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ValueError(f"could not decode image: {path}")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def fit_square(image: np.ndarray, size: int) -> np.ndarray:
+    """uint8 (H, W, 3) -> uint8 (size, size, 3): shorter edge resized to ``size`` (bilinear,
+    antialiased, as the models do), then the central square. An image already (size, size) is
+    returned unchanged."""
+    image = np.asarray(image)
+    if image.ndim != 3 or image.shape[-1] != 3 or image.dtype != np.uint8:
+        raise ValueError(f"image must be uint8 of shape (H, W, 3), got {image.dtype} {image.shape}")
+    if image.shape[:2] == (size, size):
+        return image
+    x = prepare_images(image[None], size, size, torch.device("cpu"))  # (1, 3, size, size) in [0, 1]
+    return (x[0].permute(1, 2, 0) * 255.0).round().clamp(0, 255).to(torch.uint8).numpy()
+
+
+def _resized_shape(h: int, w: int, size: int) -> tuple[int, int]:
+    s = size / min(h, w)
+    return max(1, round(h * s)), max(1, round(w * s))  # as reloc.posemodel.prepare_images
+
+
+def fit_square_intrinsics(K: np.ndarray, image_hw: tuple[int, int], size: int) -> np.ndarray:
+    """The camera matrix (3, 3) of an (H, W) image after :func:`fit_square` to ``size``.
+
+    Pixel centres at integer coordinates (OpenCV): resizing by s maps u to s (u + 1/2) - 1/2, then the
+    crop shifts the principal point by the removed margin."""
+    h, w = image_hw
+    if (h, w) == (size, size):
+        return np.array(K, dtype=np.float64)
+    nh, nw = _resized_shape(h, w, size)
+    sx, sy = nw / w, nh / h
+    top, left = (nh - size) // 2, (nw - size) // 2
+    out = np.array(K, dtype=np.float64)
+    out[0, :] *= sx
+    out[1, :] *= sy
+    out[0, 2] += 0.5 * sx - 0.5 - left
+    out[1, 2] += 0.5 * sy - 0.5 - top
+    return out
+
+
+def check_intrinsics(K: object, n: int, what: str = "intrinsics") -> np.ndarray:
+    """Validate a camera matrix (3, 3) or per-frame matrices (n, 3, 3): finite, bottom row (0, 0, 1),
+    positive focal lengths. -> float64 array; ``ValueError`` naming ``what`` otherwise."""
+    arr = np.asarray(K, dtype=np.float64)
+    if arr.shape not in ((3, 3), (n, 3, 3)):
+        raise ValueError(f"{what} must have shape (3, 3) or ({n}, 3, 3), got {arr.shape}")
+    flat = arr.reshape(-1, 3, 3)
+    if not np.all(np.isfinite(flat)):
+        raise ValueError(f"{what} contain NaN or inf")
+    if not np.allclose(flat[:, 2], [0.0, 0.0, 1.0]):
+        raise ValueError(f"{what}: the bottom row of a camera matrix must be [0, 0, 1]")
+    if not (np.all(flat[:, 0, 0] > 0) and np.all(flat[:, 1, 1] > 0)):
+        raise ValueError(f"{what}: focal lengths fx, fy must be > 0")
+    return arr
