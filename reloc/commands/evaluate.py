@@ -1,4 +1,4 @@
-"""``reloc evaluate``: train (or load) uncertainty methods and evaluate them on synth_scenes datasets.
+"""``reloc evaluate``: train (or load) uncertainty methods and evaluate them on synth_scenes or real datasets.
 
 Examples::
 
@@ -8,6 +8,10 @@ Examples::
 
     # reuse checkpoints (DIR/<method>.pt); with --train, missing ones are trained and written there
     reloc evaluate --checkpoints outputs/ckpt --data data/corridor/test --out outputs/eval
+
+    # a real dataset: train on its train split, evaluate on its test split
+    reloc evaluate --dataset 7scenes --root /data/7scenes --scene chess --methods cvae hrapr \\
+        --preset cpu --numbing-threshold 0.5 --out outputs/eval_chess
 """
 
 from __future__ import annotations
@@ -16,10 +20,11 @@ import argparse
 from typing import Any
 
 from reloc.config import parse_key_values
+from reloc.datasets.spec import add_dataset_arguments, spec_from_args
 from reloc.registry import METHODS
 from reloc.stages.evaluate import EvaluateConfig, main
 
-HELP = "evaluate trained methods on datasets (the paper's protocol, per OOD axis)"
+HELP = "evaluate trained methods on datasets (the paper's protocol, per OOD axis on synthetic data)"
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
@@ -28,12 +33,13 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         "Each --data directory is one scene; a frame is OOD when its OOD family says its level is not in\n"
         "distribution (light at scale 1 and offsets at level 0 are in distribution).\n"
         "Checkpoints are DIR/<method>.pt; with --train, missing ones are trained and written there\n"
-        "(default DIR: OUT/checkpoints)."
+        "(default DIR: OUT/checkpoints).\n"
+        "With --dataset KIND --root R --scene S, the methods are trained on --train-split (default train)\n"
+        "and evaluated on each --split (default test); real datasets have no OOD labels (docs/datasets.md)."
     )
     parser.add_argument(
         "--data",
         action="append",
-        required=True,
         metavar="TEST_DIR",
         help="synth_scenes test/OOD dataset (repeat for several scenes)",
     )
@@ -73,6 +79,13 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="auto", help="auto (cuda if available), cpu, cuda:0, ...")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true")
+    add_dataset_arguments(parser)
+    parser.add_argument(
+        "--split", action="append", metavar="SPLIT", help="--dataset split to evaluate (repeatable; default test)"
+    )
+    parser.add_argument(
+        "--train-split", default="train", metavar="SPLIT", help="--dataset split to train on (default train)"
+    )
 
 
 def method_options(items: list[str] | None) -> dict[str, dict[str, Any]]:
@@ -87,8 +100,14 @@ def method_options(items: list[str] | None) -> dict[str, dict[str, Any]]:
 
 
 def run(args: argparse.Namespace) -> int:
+    spec = spec_from_args(args, "test")
+    if spec is None and args.split:
+        raise ValueError("--split needs --dataset KIND --root R (with --data, each folder is one split)")
+    datasets = tuple(spec.with_split(s) for s in (args.split or ["test"])) if spec else ()
     cfg = EvaluateConfig(
-        data=tuple(args.data),
+        data=tuple(args.data or ()),
+        datasets=datasets,
+        train_dataset=spec.with_split(args.train_split) if spec else None,
         out=args.out,
         methods=tuple(args.methods),
         checkpoints=args.checkpoints,

@@ -1,18 +1,29 @@
-"""``reloc train``: train a registered method (default: the CVAE) on a synth_scenes dataset."""
+"""``reloc train``: train a registered method (default: the CVAE) on a synth_scenes folder or a dataset split.
+
+Examples::
+
+    reloc train --data data/corridor/train --preset cpu --out outputs/corridor.pt
+    reloc train --dataset 7scenes --root /data/7scenes --scene chess --preset cpu --out outputs/chess.pt
+    reloc train --dataset cambridge --root /data/vapor_export --scene blue_chairs \\
+        --dataset-option quaternion=world_from_cam --out outputs/blue_chairs.pt
+"""
 
 from __future__ import annotations
 
 import argparse
 
 from reloc.config import parse_key_values
+from reloc.datasets.spec import add_dataset_arguments, spec_from_args
 from reloc.registry import METHODS
 from reloc.stages.train import TrainStageConfig, main
 
-HELP = "train a CVAE (or another registered method) on a synth_scenes dataset"
+HELP = "train a CVAE (or another registered method) on a synth_scenes folder or a real dataset"
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--data", required=True, help="synth_scenes dataset directory (the mapped trajectory)")
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    p.epilog = "Give --data DIR or --dataset KIND --root R --scene S [--split train]; see docs/datasets.md."
+    p.add_argument("--data", help="synth_scenes dataset directory (the mapped trajectory)")
     p.add_argument("--out", default="outputs/model.pt", help="checkpoint path (.pt)")
     p.add_argument(
         "--method",
@@ -30,6 +41,8 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--option", nargs="*", metavar="KEY=VALUE", help="method options, e.g. passes=50 (bpn)")
     p.add_argument("--device", default="auto", help="auto (cuda if available), cpu, cuda:0, ...")
     p.add_argument("--no-progress", action="store_true")
+    add_dataset_arguments(p)
+    p.add_argument("--split", default="train", help="--dataset split to train on (default train)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,8 +53,10 @@ def run(args: argparse.Namespace) -> int:
     for key, val in (("iterations", args.iterations), ("seed", args.seed), ("free_bits", args.free_bits)):
         if val is not None:
             train_over[key] = val
+    dataset = spec_from_args(args, args.split)
     cfg = TrainStageConfig(
         data=args.data,
+        dataset=dataset,
         out=args.out,
         method=args.method,
         preset=args.preset,

@@ -3,6 +3,17 @@
     main(EvaluateConfig(train="data/corridor/train", data=("data/corridor/test", "data/corridor/yaw"),
                         methods=("cvae", "bpn"), out="outputs/eval"))
 
+Real and custom datasets (:mod:`reloc.datasets`) come as ``datasets`` (one :class:`DatasetSpec` per
+test split, a scene of the report each) with ``train_dataset`` (the split to train on):
+
+    main(EvaluateConfig(datasets=(DatasetSpec("7scenes", "/data/7scenes", "chess", "test"),),
+                        train_dataset=DatasetSpec("7scenes", "/data/7scenes", "chess", "train"),
+                        methods=("cvae", "hrapr"), out="outputs/eval_chess"))
+
+Their images are read once and fitted to the models' ``resize_shorter`` square. Real datasets carry
+no OOD labels: every frame is in distribution, so ``auroc_ood`` and the per-axis metrics are not
+reported (the Spearman correlations, AUSE and the numbing-filtered correlations are).
+
 Each ``data`` directory is one scene of the report (named after the directory); ``pooled`` adds
 their union as one more scene, so that test and OOD frames are ranked together. A frame is OOD when
 its OOD family says its level is not in distribution (:func:`synth_scenes.ood_labels`: ``light`` at
@@ -23,7 +34,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,6 +44,8 @@ import torch
 
 from reloc.backbones import backbone_fingerprint
 from reloc.config import get_preset
+from reloc.datasets import DatasetSpec, PoseDataset, open_dataset
+from reloc.datasets.synthetic import load_synthetic
 from reloc.evaluation.axes import IN_DISTRIBUTION, FrameLabels, evaluate_axes, finite_uncertainty
 from reloc.evaluation.protocol import evaluate_predictions
 from reloc.evaluation.report import slug, write_report
@@ -40,7 +53,6 @@ from reloc.io import atomic_savez, atomic_write_json, check_output_dir
 from reloc.methods.base import CombinedMethod, EvalContext, Prediction, UncertaintyMethod, load_method, make_method
 from reloc.registry import METHODS, get_method
 from reloc.runtime import extract_features, pick_device, set_threads
-from synth_scenes import load_dataset
 
 __all__ = ["EvaluateConfig", "main", "scene_names"]
 
@@ -51,9 +63,11 @@ logger = logging.getLogger(__name__)
 class EvaluateConfig:
     """Inputs of :func:`main`.
 
-    data: test dataset directories (one scene each); methods: registered names (``reloc.registry``);
-    checkpoints: folder of ``<method>.pt`` (loaded if present; trained ones are written there; default
-    ``out/checkpoints``); train: training dataset directory (needed for any method without a checkpoint);
+    data: test dataset directories (synth_scenes, one scene each) -- or datasets: test splits of
+    registered datasets (:class:`reloc.datasets.DatasetSpec`, one scene each); methods: registered names
+    (``reloc.registry``); checkpoints: folder of ``<method>.pt`` (loaded if present; trained ones are
+    written there; default ``out/checkpoints``); train: training dataset directory -- or train_dataset:
+    the training split -- (needed for any method without a checkpoint);
     preset: model/training preset for training; iterations: override of the preset's iterations;
     samples: pose samples per image (CVAE samples, BPN/RVL passes); n, m: the CVAE score's N and M;
     method_options: constructor options per method, e.g. {"rvl": {"passes": 20}};
@@ -61,8 +75,8 @@ class EvaluateConfig:
     pooled: also evaluate the union of all ``data`` as the scene "pooled"; retrain: ignore checkpoints.
     """
 
-    data: tuple[str, ...]
-    out: str
+    data: tuple[str, ...] = ()
+    out: str = "outputs/eval"
     methods: tuple[str, ...] = ("cvae", "bpn", "rvl", "hrapr")
     checkpoints: str | None = None
     train: str | None = None
@@ -80,12 +94,21 @@ class EvaluateConfig:
     device: str = "auto"
     figures: bool = True
     progress: bool = True
+    datasets: tuple[DatasetSpec, ...] = ()
+    train_dataset: DatasetSpec | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "data", tuple(self.data))
+        object.__setattr__(self, "datasets", tuple(self.datasets))
         object.__setattr__(self, "methods", tuple(self.methods))
-        if not self.data:
-            raise ValueError("need at least one --data directory")
+        if bool(self.data) == bool(self.datasets):
+            raise ValueError("need --data TEST_DIR (synth_scenes) or --dataset KIND --root R --scene S, not both")
+        if self.train is not None and self.train_dataset is not None:
+            raise ValueError("give --train TRAIN_DIR (synth_scenes) or a training split of --dataset, not both")
+        for spec in (*self.datasets, *([self.train_dataset] if self.train_dataset else [])):
+            if not isinstance(spec, DatasetSpec):
+                raise ValueError(f"datasets must be DatasetSpec, got {type(spec).__name__}")
+            spec.check()
         if not self.methods:
             raise ValueError("need at least one method")
         for name in self.methods:
@@ -97,7 +120,7 @@ class EvaluateConfig:
             raise ValueError(f"method_options for unknown methods: {unknown}")
         for name, opts in self.method_options.items():
             make_method(name, **opts)  # unknown options listed
-        if self.checkpoints is None and self.train is None:
+        if self.checkpoints is None and self.train is None and self.train_dataset is None:
             raise ValueError("need --train TRAIN_DIR (to train) or --checkpoints DIR (to load), or both")
         get_preset(self.preset)
         for name in ("samples", "n", "m"):
@@ -113,10 +136,19 @@ class EvaluateConfig:
         for d in self.data:
             if not Path(d).is_dir():
                 raise FileNotFoundError(f"--data {d}: no such dataset folder")
-        scene_names(self.data)
+        self.scene_names()
         check_output_dir(self.out, "evaluation output folder")
         if self.checkpoints is not None:
             check_output_dir(self.checkpoints, "checkpoint folder")
+
+    def scene_names(self) -> list[str]:
+        """The report's scene name of each test set (``data`` folders or ``datasets`` splits)."""
+        return scene_names(self.data) if self.data else spec_scene_names(self.datasets)
+
+    @property
+    def train_label(self) -> str | None:
+        """The training data, as checkpoint metadata names it."""
+        return self.train_dataset.label if self.train_dataset is not None else self.train
 
     def options_for(self, name: str) -> dict[str, Any]:
         opts = dict(self.method_options.get(name, {}))
@@ -144,6 +176,41 @@ def scene_names(paths: tuple[str, ...]) -> list[str]:
     return names
 
 
+def spec_scene_names(specs: tuple[DatasetSpec, ...]) -> list[str]:
+    """One distinct report name per dataset split: its scene (``chess``), or ``chess/test`` where the
+    same scene comes with several splits."""
+    names = [s.name for s in specs]
+    if len(set(names)) < len(names):
+        names = [f"{s.name}/{s.split}" for s in specs]
+    if len(set(names)) < len(names):
+        raise ValueError(f"--dataset splits must be distinct, got {[s.label for s in specs]}")
+    return names
+
+
+def _test_sets(cfg: EvaluateConfig, size: int) -> Iterator[PoseDataset]:
+    """The test sets, one at a time, in memory: synth_scenes folders as stored, dataset splits fitted to
+    ``size``."""
+    for path in cfg.data:
+        yield load_synthetic(path, split="all", in_memory=True)
+    for spec in cfg.datasets:
+        yield open_dataset(spec, image_size=size, progress=cfg.progress)
+
+
+def _train_set(cfg: EvaluateConfig, size: int) -> PoseDataset:
+    if cfg.train_dataset is not None:
+        return open_dataset(cfg.train_dataset, image_size=size, progress=cfg.progress)
+    return load_synthetic(cfg.train, split="all", in_memory=True)
+
+
+def frame_labels(ds: PoseDataset) -> tuple[FrameLabels, bool]:
+    """Per-frame OOD labels of a test set and whether it has any: synth_scenes meta
+    (:meth:`FrameLabels.from_meta`), else every frame an in-distribution test frame."""
+    if "split" in ds.meta and "ood_family" in ds.meta:
+        return FrameLabels.from_meta(ds.meta), True
+    n = len(ds)
+    return FrameLabels.build([IN_DISTRIBUTION] * n, np.zeros(n), np.zeros(n)), False
+
+
 def _backbone_key(model: Any) -> tuple:
     """Models with equal keys compute identical raw features (frozen backbone, same preprocessing)."""
     c = model.config
@@ -165,10 +232,10 @@ def _obtain_methods(cfg: EvaluateConfig, ckpt_dir: Path, device: torch.device) -
             methods[name] = load_method(path, name=name, map_location=device, **cfg.options_for(name))
             train_seconds[name] = None
             continue
-        if cfg.train is None:
+        if cfg.train_label is None:
             raise FileNotFoundError(f"no checkpoint {path} for {name!r} and no --train dataset to train it on")
         if train_ds is None:
-            train_ds = load_dataset(cfg.train)
+            train_ds = _train_set(cfg, model_cfg.resize_shorter)
         method = make_method(name, **cfg.options_for(name))
         raw = None
         if method.accepts_features and model_cfg.freeze_backbone and train_cfg.cache_features:
@@ -177,7 +244,7 @@ def _obtain_methods(cfg: EvaluateConfig, ckpt_dir: Path, device: torch.device) -
                     extractor = get_method("cvae").model_class(model_cfg).to(device)
                 train_raw = extract_features(extractor, train_ds.images, progress=cfg.progress)
             raw = train_raw
-        logger.info("training %s on %s (%d frames, preset %s)", name, cfg.train, len(train_ds.images), cfg.preset)
+        logger.info("training %s on %s (%d frames, preset %s)", name, cfg.train_label, len(train_ds), cfg.preset)
         t0 = time.perf_counter()
         result = method.fit(
             None if raw is not None else train_ds.images,
@@ -194,7 +261,7 @@ def _obtain_methods(cfg: EvaluateConfig, ckpt_dir: Path, device: torch.device) -
             meta={
                 "preset": cfg.preset,
                 "train_config": train_cfg.to_dict(),
-                "data": str(cfg.train),
+                "data": str(cfg.train_label),
                 "final_diagnostics": result.final,
                 "ms_per_iter": result.ms_per_iter,
             },
@@ -220,7 +287,14 @@ def _save_prediction(path: Path, pred: Prediction, names: list[str], gt: np.ndar
 
 
 def _metrics(
-    cfg: EvaluateConfig, name: str, pred: Prediction, gt: np.ndarray, labels: FrameLabels, names: list[str], scene: str
+    cfg: EvaluateConfig,
+    name: str,
+    pred: Prediction,
+    gt: np.ndarray,
+    labels: FrameLabels,
+    names: list[str],
+    scene: str,
+    has_labels: bool = True,
 ) -> dict:
     use_samples = pred.samples is not None and (get_method(name).sampling or bool(get_method(name).components))
     est = (pred.samples if use_samples else pred.point).double().numpy()
@@ -231,7 +305,7 @@ def _metrics(
         gt,
         u,
         is_ood=ood if (ood.any() and not ood.all()) else None,
-        distance=labels.distance,
+        distance=labels.distance if has_labels else None,
         numbing_threshold_m=cfg.numbing_threshold_m,
         scene_name=scene,
         names=names,
@@ -270,17 +344,19 @@ def main(cfg: EvaluateConfig) -> Path:
     set_threads()
     device = pick_device(cfg.device)
     fitted, train_seconds = _obtain_methods(cfg, ckpt_dir, device)
-    scenes = scene_names(cfg.data)
+    scenes = cfg.scene_names()
+    size = max(m.model.config.resize_shorter for m in fitted.values())
     results: dict[str, dict[str, dict]] = {name: {} for name in cfg.methods}
     timings: dict[str, dict] = {
         name: {"train_seconds": train_seconds.get(name), "predict_ms_per_image": {}} for name in cfg.model_methods()
     }
     parts: list[tuple[list[str], np.ndarray, FrameLabels, dict[str, Prediction]]] = []
-    for scene, path in zip(scenes, cfg.data):
-        ds = load_dataset(path)
+    labelled = []
+    for scene, ds in zip(scenes, _test_sets(cfg, size)):
         gt = np.asarray(ds.world_from_cam, dtype=np.float64)
-        labels = FrameLabels.from_meta(ds.meta)
-        names = [str(x) for x in ds.meta["name"]]
+        labels, has_labels = frame_labels(ds)
+        labelled.append(has_labels)
+        names = list(ds.names)
         shared: dict[tuple, torch.Tensor] = {}  # raw features per backbone, computed once per dataset
         preds: dict[str, Prediction] = {}
         for name in cfg.model_methods():
@@ -305,7 +381,7 @@ def main(cfg: EvaluateConfig) -> Path:
             if get_method(name).components:
                 preds[name] = _combine(cfg, name, fitted, preds, labels)
             _save_prediction(out / "predictions" / slug(name) / f"{slug(scene)}.npz", preds[name], names, gt, labels)
-            r = results[name][scene] = _metrics(cfg, name, preds[name], gt, labels, names, scene)
+            r = results[name][scene] = _metrics(cfg, name, preds[name], gt, labels, names, scene, has_labels)
             logger.info(
                 "%s on %s: median %.3f m / %.2f deg, Spearman %.2f / %.2f",
                 name,
@@ -317,7 +393,7 @@ def main(cfg: EvaluateConfig) -> Path:
             )
         parts.append(([f"{scene}/{x}" for x in names], gt, labels, preds))
     report_scenes = list(scenes)
-    if cfg.pooled and len(cfg.data) > 1:
+    if cfg.pooled and len(scenes) > 1:
         names = [n for p in parts for n in p[0]]
         gt = np.concatenate([p[1] for p in parts])
         labels = FrameLabels(
@@ -329,7 +405,7 @@ def main(cfg: EvaluateConfig) -> Path:
         pooled = {name: Prediction.cat([p[3][name] for p in parts]) for name in cfg.model_methods()}
         for name in cfg.methods:
             pred = _combine(cfg, name, fitted, pooled, labels) if get_method(name).components else pooled[name]
-            results[name]["pooled"] = _metrics(cfg, name, pred, gt, labels, names, "pooled")
+            results[name]["pooled"] = _metrics(cfg, name, pred, gt, labels, names, "pooled", all(labelled))
         report_scenes.append("pooled")
     write_report(results, out, scenes=report_scenes, figures=cfg.figures)
     atomic_write_json(out / "timings.json", timings)

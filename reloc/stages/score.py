@@ -6,6 +6,10 @@ Writes into ``out``: ``predictions.txt`` (the method's point estimate, lines ``i
 uncertainty and the method's extras such as the CVAE's ``score``), so that ``reloc evaluate-predictions
 --predictions OUT/predictions.txt --ground-truth OUT/ground_truth.txt --uncertainty OUT/uncertainty.txt``
 evaluates them. Works for any registered method's checkpoint.
+
+The images are the synth_scenes folder ``data`` or the dataset split ``dataset`` (:mod:`reloc.datasets`;
+its images are read once and fitted to the checkpoint model's ``resize_shorter`` square). Image names
+in the files are the dataset's own (e.g. ``seq-03/frame-000000.color.png`` for 7-Scenes).
 """
 
 from __future__ import annotations
@@ -18,11 +22,12 @@ import numpy as np
 import torch
 
 from reloc.checkpoint import checkpoint_method_name, read_checkpoint
+from reloc.datasets import DatasetSpec, PoseDataset, open_dataset
 from reloc.datasets.pose_files import write_pose_file, write_uncertainty_file
+from reloc.datasets.synthetic import load_synthetic
 from reloc.io import atomic_savez, check_output_dir
 from reloc.registry import get_method
 from reloc.runtime import pick_device, set_threads
-from synth_scenes import load_dataset
 
 __all__ = ["ScoreConfig", "main"]
 
@@ -31,14 +36,15 @@ logger = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class ScoreConfig:
-    """Score the dataset ``data`` with the checkpoint ``checkpoint`` into the folder ``out``.
+    """Score the synth_scenes folder ``data`` or the dataset split ``dataset`` (exactly one) with the
+    checkpoint ``checkpoint`` into the folder ``out``.
 
     ``n`` / ``m``: the CVAE score's generated poses and importance samples (ignored by other methods);
     ``samples``: pose samples per image (CVAE samples, BPN/RVL passes); ``seed``: the generator's seed."""
 
     checkpoint: str
-    data: str
-    out: str
+    data: str | None = None
+    out: str = "outputs/score"
     n: int = 100
     m: int = 100
     samples: int | None = None
@@ -46,8 +52,15 @@ class ScoreConfig:
     batch_size: int = 16
     device: str = "auto"
     progress: bool = True
+    dataset: DatasetSpec | None = None
 
     def __post_init__(self) -> None:
+        if (self.data is None) == (self.dataset is None):
+            raise ValueError("give one of --data DIR (a synth_scenes folder) or --dataset KIND --root R --scene S")
+        if self.dataset is not None:
+            self.dataset.check()
+        elif not Path(self.data).is_dir():
+            raise FileNotFoundError(f"--data {self.data}: no such dataset folder")
         for key in ("n", "m", "batch_size"):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 100_000:
@@ -59,6 +72,13 @@ class ScoreConfig:
         check_output_dir(self.out, "score output folder")
 
 
+def _load(cfg: ScoreConfig, size: int) -> PoseDataset:
+    """The images to score, in memory: the synth_scenes folder as stored, a dataset fitted to ``size``."""
+    if cfg.dataset is None:
+        return load_synthetic(cfg.data, split="all", in_memory=True)
+    return open_dataset(cfg.dataset, image_size=size, progress=cfg.progress)
+
+
 def main(cfg: ScoreConfig) -> Path:
     """Score and write the files; returns the output folder."""
     out = check_output_dir(cfg.out, "score output folder")
@@ -68,8 +88,8 @@ def main(cfg: ScoreConfig) -> Path:
     cls = get_method(checkpoint_method_name(blob))
     options = {"n": cfg.n, "m": cfg.m} if "n" in cls.default_options() else {}
     method = cls.load(cfg.checkpoint, map_location=device, blob=blob, batch_size=cfg.batch_size, **options)
-    ds = load_dataset(cfg.data)
-    names = [str(x) for x in ds.meta["name"]]
+    ds = _load(cfg, method.model.config.resize_shorter)
+    names = list(ds.names)
     gen = torch.Generator(device=device).manual_seed(cfg.seed)
     pred = method.predict(ds.images, n_samples=cfg.samples or cfg.n, generator=gen, progress=cfg.progress)
     uncertainty = pred.uncertainty.double().numpy()

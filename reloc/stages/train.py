@@ -1,6 +1,12 @@
 """The ``reloc train`` stage: train a registered method (default: the CVAE) on a dataset, write a checkpoint.
 
     path = main(TrainStageConfig(data="data/corridor/train", out="outputs/corridor.pt", preset="cpu"))
+    path = main(TrainStageConfig(dataset=DatasetSpec("7scenes", "/data/7scenes", "chess", "train"),
+                                 out="outputs/chess.pt", preset="cpu"))
+
+``data`` is a synth_scenes folder; ``dataset`` any registered dataset split (:mod:`reloc.datasets`),
+whose images are read once and fitted to the model's ``resize_shorter`` square
+(:meth:`reloc.datasets.PoseDataset.resized`).
 
 Writes ``out`` (the checkpoint) and ``out`` with suffix ``.history.json`` (the training history). The
 output paths are checked before anything is loaded or trained.
@@ -18,6 +24,7 @@ from typing import Any
 import torch
 
 from reloc.config import get_preset, replace_checked
+from reloc.datasets import DatasetSpec, open_dataset
 from reloc.io import atomic_write_json, check_output_file, to_jsonable
 from reloc.methods.base import make_method
 from reloc.registry import get_method
@@ -31,13 +38,14 @@ logger = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class TrainStageConfig:
-    """Train ``method`` on the synth_scenes dataset ``data`` and write the checkpoint ``out`` (.pt).
+    """Train ``method`` on the synth_scenes folder ``data`` or on the dataset split ``dataset`` (exactly
+    one of them) and write the checkpoint ``out`` (.pt).
 
     ``model_overrides`` / ``train_overrides``: ModelConfig / TrainConfig fields changed on top of the
     preset (validated: an unknown key lists the valid ones); ``method_options``: the method's options.
     """
 
-    data: str
+    data: str | None = None
     out: str = "outputs/model.pt"
     method: str = "cvae"
     preset: str = "cpu"
@@ -46,8 +54,13 @@ class TrainStageConfig:
     method_options: Mapping[str, Any] = field(default_factory=dict)
     device: str = "auto"
     progress: bool = True
+    dataset: DatasetSpec | None = None
 
     def __post_init__(self) -> None:
+        if (self.data is None) == (self.dataset is None):
+            raise ValueError("give one of --data DIR (a synth_scenes folder) or --dataset KIND --root R --scene S")
+        if self.dataset is not None:
+            self.dataset.check()
         cls = get_method(self.method)
         if cls.components:
             raise ValueError(
@@ -70,12 +83,26 @@ def main(cfg: TrainStageConfig) -> Path:
     preset = get_preset(cfg.preset)
     model_cfg = replace_checked(preset.model, cfg.model_overrides, "--model")
     train_cfg = replace_checked(preset.train, cfg.train_overrides, "--train")
-    ds = load_dataset(cfg.data)
+    if cfg.dataset is None:
+        ds = load_dataset(cfg.data)
+        images, source = ds.images, str(cfg.data)
+        data_meta = {
+            "data": source,
+            "scene_config": ds.scene_config.to_dict(),
+            "image_size": int(ds.width),
+            "yfov_deg": float(ds.manifest.get("yfov_deg", 70.0)),
+        }
+    else:
+        ds = open_dataset(cfg.dataset, image_size=model_cfg.resize_shorter, progress=cfg.progress)
+        images, source = ds.images, cfg.dataset.label
+        data_meta = {"data": source, "dataset": cfg.dataset.to_dict(), "camera_axes": ds.camera_axes}
+        if ds.intrinsics is not None:
+            data_meta["intrinsics"] = ds.intrinsics  # of the fitted (resize_shorter square) images
     method = make_method(cfg.method, **cfg.method_options)
-    logger.info("training %s (%s) on %d frames of %s on %s", cfg.method, cfg.preset, len(ds.images), cfg.data, device)
+    logger.info("training %s (%s) on %d frames of %s on %s", cfg.method, cfg.preset, len(images), source, device)
     t0 = time.perf_counter()
     result = method.fit(
-        ds.images,
+        images,
         torch.as_tensor(ds.world_from_cam),
         train_cfg=train_cfg,
         model_cfg=model_cfg,
@@ -85,10 +112,7 @@ def main(cfg: TrainStageConfig) -> Path:
     meta = {
         "train_config": train_cfg.to_dict(),
         "preset": cfg.preset,
-        "data": str(cfg.data),
-        "scene_config": ds.scene_config.to_dict(),
-        "image_size": int(ds.width),
-        "yfov_deg": float(ds.manifest.get("yfov_deg", 70.0)),
+        **data_meta,
         "final_diagnostics": result.final,
         "ms_per_iter": result.ms_per_iter,
         "train_seconds": time.perf_counter() - t0,
