@@ -1,13 +1,27 @@
-"""``reloc benchmark``: the uncertainty benchmark (see :mod:`reloc.benchmark`)."""
+"""``reloc benchmark``: the uncertainty benchmark (see :mod:`reloc.benchmark`), on synthetic scenes or, with
+``--dataset KIND --root R --scenes S ...``, on a real dataset (:mod:`reloc.benchmark.real`).
+
+Examples::
+
+    reloc benchmark --quick
+    reloc benchmark --dataset 7scenes --root /data/7scenes --scenes chess fire --seeds 0 1 2 \\
+        --methods cvae bpn rvl hrapr cvae+hrapr --model-preset cpu --max-train-frames 1000
+"""
 
 from __future__ import annotations
 
 import argparse
 
-from reloc.benchmark import BENCHMARK_PRESETS, BenchmarkConfig, main
+from reloc.benchmark import BENCHMARK_PRESETS, BenchmarkConfig, main, real
 from reloc.commands.evaluate import method_options
+from reloc.config import parse_key_values
+from reloc.datasets import dataset_kinds
 
-HELP = "the uncertainty benchmark (CVAE vs baselines on synthetic scenes, across seeds)"
+HELP = "the uncertainty benchmark (CVAE vs baselines on synthetic scenes or a real dataset, across seeds)"
+
+SYNTHETIC_ONLY = ("quick", "preset", "families", "free_bits", "no_numbing")
+REAL_ONLY = ("root", "scenes", "dataset_option", "model_preset", "image_size", "samples", "max_train_frames")
+REAL_ONLY += ("max_test_frames", "numbing_threshold")
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
@@ -23,6 +37,19 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-numbing", action="store_true", help="skip the numbing sweeps")
     p.add_argument("--no-resume", action="store_true", help="rerun cells that are already written")
     p.add_argument("--progress", action="store_true", help="progress bars")
+    g = p.add_argument_group("real-data mode (instead of the synthetic families; docs/datasets.md)")
+    g.add_argument("--dataset", choices=dataset_kinds(), metavar="KIND", help=", ".join(dataset_kinds()))
+    g.add_argument("--root", metavar="R", help="dataset root folder")
+    g.add_argument("--scenes", nargs="+", metavar="S", help="scene folders under --root, one cell per scene and seed")
+    g.add_argument("--dataset-option", nargs="*", metavar="KEY=VALUE", help="loader options (see reloc train -h)")
+    g.add_argument("--train-split", default="train", help="split to train on (default train)")
+    g.add_argument("--test-split", default="test", help="split to evaluate on (default test)")
+    g.add_argument("--model-preset", help="model/training preset: paper, cpu, tiny (default cpu)")
+    g.add_argument("--image-size", type=int, help="model input crop size (default: the preset's)")
+    g.add_argument("--samples", type=int, help="pose samples per image (default 100)")
+    g.add_argument("--max-train-frames", type=int, help="evenly spaced subset of the train split")
+    g.add_argument("--max-test-frames", type=int, help="evenly spaced subset of the test split")
+    g.add_argument("--numbing-threshold", type=float, metavar="M", help="default: 0.5 (7scenes), 5 (cambridge)")
 
 
 def config_from_args(args: argparse.Namespace) -> BenchmarkConfig:
@@ -51,7 +78,52 @@ def config_from_args(args: argparse.Namespace) -> BenchmarkConfig:
     return base.replace(**over)
 
 
+def real_config_from_args(args: argparse.Namespace) -> real.RealBenchmarkConfig:
+    """The real-data benchmark's configuration from ``--dataset ...``; synthetic-only flags are refused."""
+    given = [f"--{k.replace('_', '-')}" for k in SYNTHETIC_ONLY if getattr(args, k)]
+    if given:
+        raise ValueError(f"{', '.join(given)}: only for the synthetic benchmark, not with --dataset")
+    if not args.root or not args.scenes:
+        raise ValueError(f"--dataset {args.dataset} needs --root R and --scenes S [S ...]")
+    over: dict = {
+        "kind": args.dataset,
+        "root": args.root,
+        "scenes": tuple(args.scenes),
+        "dataset_options": parse_key_values(args.dataset_option, "--dataset-option"),
+        "train_split": args.train_split,
+        "test_split": args.test_split,
+        "resume": not args.no_resume,
+        "progress": bool(args.progress),
+    }
+    if args.out:
+        over["out"] = args.out
+    for key in ("seeds", "methods"):
+        if getattr(args, key):
+            over[key] = tuple(getattr(args, key))
+    if args.model_preset:
+        over["preset"] = args.model_preset
+    if args.numbing_threshold is not None:
+        over["numbing_threshold_m"] = args.numbing_threshold
+    for key in ("iterations", "image_size", "samples", "max_train_frames", "max_test_frames"):
+        if getattr(args, key) is not None:
+            over[key] = getattr(args, key)
+    if args.option:
+        opts = {k: dict(v) for k, v in real.REAL_METHOD_OPTIONS.items()}
+        for method, values in method_options(args.option).items():
+            opts.setdefault(method, {}).update(values)
+        over["method_options"] = opts
+    return real.RealBenchmarkConfig(**over)
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.dataset:
+        out = real.main(real_config_from_args(args))
+        print((out / "tables.md").read_text(encoding="utf-8"))
+        print(out / "results.json")
+        return 0
+    given = [f"--{k.replace('_', '-')}" for k in REAL_ONLY if getattr(args, k) not in (None, [], False)]
+    if given:
+        raise ValueError(f"{', '.join(given)}: only with --dataset KIND (the real-data benchmark)")
     out = main(config_from_args(args))
     print((out / "tables.md").read_text(encoding="utf-8"))
     print(out / "results.json")
