@@ -33,6 +33,8 @@ __all__ = [
     "gl_platform",
     "import_pyrender",
     "shared_offscreen_renderer",
+    "make_context_current",
+    "context_lock",
 ]
 
 logger = logging.getLogger(__name__)
@@ -93,9 +95,12 @@ def import_pyrender() -> ModuleType:
 
 
 _lock = threading.Lock()
+context_lock = threading.RLock()
+"""Held by every renderer while it draws on the shared context (one thread at a time)."""
 _offscreen: Any = None
 _offscreen_error: str | None = None
 _offscreen_pid: int | None = None
+_last_user: object = None  # who drew on the shared context last (see make_context_current)
 
 
 def _preload_llvm_users() -> None:
@@ -116,39 +121,64 @@ def _preload_llvm_users() -> None:
             logger.debug("could not preload triton: %r", exc)
 
 
+def _shared_context_locked(width: int, height: int) -> Any:
+    """Create (once) or return the process-wide ``OffscreenRenderer``; ``_lock`` must be held."""
+    global _offscreen, _offscreen_error, _offscreen_pid
+    if _offscreen is not None and _offscreen_pid != os.getpid():
+        raise RenderingUnavailable(
+            "this process was forked from one that had already created the off-screen GL context; "
+            "GL contexts do not survive fork(). Start worker processes with the 'spawn' method "
+            "(e.g. gym.make_vec(..., vectorization_mode='async', vector_kwargs={'context': 'spawn'})) "
+            "or create environments before rendering anything in the parent."
+        )
+    if _offscreen is None:
+        if _offscreen_error is not None:
+            raise RenderingUnavailable(_offscreen_error)
+        pyrender = import_pyrender()
+        _preload_llvm_users()
+        try:
+            _offscreen = pyrender.OffscreenRenderer(width, height)
+        except Exception as exc:
+            _offscreen_error = (
+                f"creating an off-screen GL context (PYOPENGL_PLATFORM={gl_platform()}) failed: {exc!r}. {INSTALL_HINT}"
+            )
+            raise RenderingUnavailable(_offscreen_error) from exc
+        _offscreen_pid = os.getpid()
+        logger.debug("created the shared %s off-screen renderer (%dx%d)", gl_platform(), width, height)
+    return _offscreen
+
+
 def shared_offscreen_renderer(width: int, height: int) -> Any:
     """The process-wide ``pyrender.OffscreenRenderer``, with its viewport set to ``width × height``.
 
     Created on first use; later calls only change the viewport. Never deleted before the
     process exits (see the module docstring). Raises :class:`RenderingUnavailable`.
     """
-    global _offscreen, _offscreen_error, _offscreen_pid
     width, height = int(width), int(height)
     if width <= 0 or height <= 0:
         raise ValueError(f"viewport size must be positive, got {width}x{height}")
+    global _last_user
     with _lock:
-        if _offscreen is not None and _offscreen_pid != os.getpid():
-            raise RenderingUnavailable(
-                "this process was forked from one that had already created the off-screen GL context; "
-                "GL contexts do not survive fork(). Start worker processes with the 'spawn' method "
-                "(e.g. gym.make_vec(..., vectorization_mode='async', vector_kwargs={'context': 'spawn'})) "
-                "or create environments before rendering anything in the parent."
-            )
-        if _offscreen is None:
-            if _offscreen_error is not None:
-                raise RenderingUnavailable(_offscreen_error)
-            pyrender = import_pyrender()
-            _preload_llvm_users()
-            try:
-                _offscreen = pyrender.OffscreenRenderer(width, height)
-            except Exception as exc:
-                _offscreen_error = (
-                    f"creating an off-screen GL context (PYOPENGL_PLATFORM={gl_platform()}) "
-                    f"failed: {exc!r}. {INSTALL_HINT}"
-                )
-                raise RenderingUnavailable(_offscreen_error) from exc
-            _offscreen_pid = os.getpid()
-            logger.debug("created the shared %s off-screen renderer (%dx%d)", gl_platform(), width, height)
-        _offscreen.viewport_width = width
-        _offscreen.viewport_height = height
-        return _offscreen
+        offscreen = _shared_context_locked(width, height)
+        _last_user = offscreen  # its caller may draw with pyrender: other users must set their state again
+        offscreen.viewport_width = width
+        offscreen.viewport_height = height
+        return offscreen
+
+
+def make_context_current(user: object) -> bool:
+    """Make the process-wide GL context current in this thread (creating it on first use).
+
+    For code that draws with PyOpenGL on the shared context (the lean renderer), holding
+    :data:`context_lock` while it draws. Returns ``True`` when someone else (``pyrender``
+    through :func:`shared_offscreen_renderer`, or another ``user``) may have changed the GL
+    state since ``user``'s previous call, so that ``user`` must set its state again.
+    Raises :class:`RenderingUnavailable`.
+    """
+    global _last_user
+    with _lock:
+        offscreen = _shared_context_locked(16, 16)
+        changed = _last_user is not user
+        _last_user = user
+    offscreen._platform.make_current()
+    return changed

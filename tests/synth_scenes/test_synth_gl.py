@@ -1,11 +1,11 @@
-"""synth_scenes/gl.py: platform choice, the NumPy 2 shim, RenderingUnavailable, the shared context."""
+"""synth_scenes/gl.py: platform choice, the NumPy 2 shim, RenderingUnavailable, the shared context, fork safety."""
 
 import os
 
 import numpy as np
 import pytest
 
-from synth_scenes import RenderingUnavailable, gl
+from synth_scenes import Renderer, RenderingUnavailable, gl, make_scene
 
 
 def test_platform_is_set_before_opengl_is_imported():
@@ -53,3 +53,35 @@ def test_one_shared_offscreen_renderer(gl_ok):
     assert (b.viewport_width, b.viewport_height) == (24, 20)
     with pytest.raises(ValueError):
         gl.shared_offscreen_renderer(0, 10)
+
+
+def test_make_context_current_reports_other_users(gl_ok):
+    me, other = object(), object()
+    gl.make_context_current(me)
+    assert gl.make_context_current(me) is False  # nobody else drew
+    assert gl.make_context_current(other) is True
+    assert gl.make_context_current(me) is True
+    gl.shared_offscreen_renderer(16, 16)  # pyrender may draw now
+    assert gl.make_context_current(me) is True
+    assert gl.make_context_current(me) is False
+
+
+@pytest.mark.parametrize("backend", ["lean", "pyrender"])
+def test_forked_child_gets_rendering_unavailable(gl_ok, backend):
+    """A child forked after the context exists gets a clear error instead of a hang."""
+    scene = make_scene("room", decor_per_wall=0)
+    r = Renderer(8, 8, backend=backend)
+    T = scene.mapped_trajectory(1)[0]
+    r.render(scene, T)  # the context exists in this process
+    pid = os.fork()
+    if pid == 0:  # child: exit code 0 only for the expected error
+        code = 1
+        try:
+            r.render(scene, T)
+        except RenderingUnavailable as exc:
+            code = 0 if "spawn" in str(exc) else 2
+        except BaseException:
+            code = 3
+        os._exit(code)
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
