@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["FaceRuns", "face_runs", "visible_runs", "merge_ranges"]
+__all__ = ["FaceRuns", "face_runs", "box_corners", "visible_boxes", "visible_runs", "merge_ranges"]
 
 # Box corners as (8, 3) selectors: corner k takes hi on axis a where bit a of k is set.
 _CORNER_BITS = ((np.arange(8)[:, None] >> np.arange(3)[None, :]) & 1).astype(bool)
@@ -48,6 +48,29 @@ def face_runs(triangles: np.ndarray, run_faces: int) -> FaceRuns:
     return FaceRuns(first, count, lo, hi)
 
 
+def box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Homogeneous corners (R * 8, 4) of boxes ``lo``/``hi`` (R, 3), 8 consecutive rows per box."""
+    lo, hi = np.asarray(lo, dtype=float).reshape(-1, 3), np.asarray(hi, dtype=float).reshape(-1, 3)
+    if lo.shape != hi.shape:
+        raise ValueError(f"lo and hi must have the same shape (R, 3), got {lo.shape} and {hi.shape}")
+    corners = np.where(_CORNER_BITS[None], hi[:, None, :], lo[:, None, :]).reshape(-1, 3)
+    return np.concatenate([corners, np.ones((len(corners), 1))], axis=1)
+
+
+def visible_boxes(clip_from_world: np.ndarray, corners: np.ndarray, margin: float = 1e-3) -> np.ndarray:
+    """:func:`visible_runs` on precomputed :func:`box_corners` (R * 8, 4): bool (..., R)."""
+    M = np.asarray(clip_from_world, dtype=float)
+    if M.shape[-2:] != (4, 4):
+        raise ValueError(f"clip_from_world must have shape (..., 4, 4), got {M.shape}")
+    clip = corners @ np.swapaxes(M, -1, -2)  # (..., R*8, 4)
+    clip = clip.reshape(M.shape[:-2] + (len(corners) // 8, 8, 4))
+    w = clip[..., 3:]
+    w = w + margin * np.abs(w) + margin
+    xyz = clip[..., :3]
+    outside = np.concatenate([xyz < -w, xyz > w], axis=-1)  # (..., R, 8, 6)
+    return ~outside.all(axis=-2).any(axis=-1)
+
+
 def visible_runs(clip_from_world: np.ndarray, lo: np.ndarray, hi: np.ndarray, margin: float = 1e-3) -> np.ndarray:
     """Which boxes ``lo``/``hi`` (R, 3) may reach the view volume of ``clip_from_world`` (..., 4, 4): bool (..., R).
 
@@ -55,20 +78,7 @@ def visible_runs(clip_from_world: np.ndarray, lo: np.ndarray, hi: np.ndarray, ma
     (``x < -w``, ``x > w``, ... ``z > w``, with ``w`` widened by ``margin`` relative and
     absolute), so the test never drops a box that has a point inside the frustum.
     """
-    M = np.asarray(clip_from_world, dtype=float)
-    if M.shape[-2:] != (4, 4):
-        raise ValueError(f"clip_from_world must have shape (..., 4, 4), got {M.shape}")
-    lo, hi = np.asarray(lo, dtype=float).reshape(-1, 3), np.asarray(hi, dtype=float).reshape(-1, 3)
-    if lo.shape != hi.shape:
-        raise ValueError(f"lo and hi must have the same shape (R, 3), got {lo.shape} and {hi.shape}")
-    corners = np.where(_CORNER_BITS[None], hi[:, None, :], lo[:, None, :]).reshape(-1, 3)  # (R*8, 3)
-    clip = corners @ np.swapaxes(M[..., :, :3], -1, -2) + M[..., None, :, 3]  # (..., R*8, 4)
-    clip = clip.reshape(M.shape[:-2] + (len(lo), 8, 4))
-    w = clip[..., 3:]
-    w = w + margin * np.abs(w) + margin
-    xyz = clip[..., :3]
-    outside = np.concatenate([xyz < -w, xyz > w], axis=-1)  # (..., R, 8, 6)
-    return ~outside.all(axis=-2).any(axis=-1)
+    return visible_boxes(clip_from_world, box_corners(lo, hi), margin)
 
 
 def merge_ranges(first: np.ndarray, count: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

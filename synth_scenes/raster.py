@@ -4,10 +4,11 @@ What a frame costs here (see ``examples/bench_render.py`` for the measured split
 two multi-draws (diffuse faces, then lamp faces) of the face runs that reach the view frustum,
 and one readback of the colour layers (the depth layers only when depth is asked for).
 
-* **Geometry**: per scene, once, the two merged meshes (``scene.meshes``) go into ONE vertex
-  buffer, three vertices per face (position, face normal, linear face colour), in their
-  original face order; :mod:`synth_scenes.culling` splits them into runs that are skipped per
-  view when outside the frustum (this never changes a pixel).
+* **Geometry**: per scene, once, the two merged meshes (``scene.meshes``) go into ONE indexed
+  vertex buffer (position, face normal, linear face colour; identical vertices shared, so a
+  quad costs 4 vertex-shader runs, not 6), faces in their original order;
+  :mod:`synth_scenes.culling` splits them into runs that are skipped per view when outside the
+  frustum (this never changes a pixel).
 * **Shading** (vertex shader, one colour per face, ``flat`` to the fragment shader)::
 
       linear = base * s * (ambient + emission + sum_i gain * colour_i * intensity_i * max(n . l_i, 0))
@@ -44,7 +45,7 @@ import weakref
 import numpy as np
 
 from . import gl as G
-from .culling import FaceRuns, face_runs, merge_ranges, visible_runs
+from .culling import FaceRuns, box_corners, face_runs, merge_ranges, visible_boxes
 from .geometry import cam_from_world
 from .lighting import MAX_DIRECTIONAL_LIGHTS
 from .scene import Scene
@@ -81,6 +82,7 @@ MAX_LAYERS = 64
 
 _TIMING_KEYS = ("draw", "raster", "readback", "numpy")
 _MAX_TARGETS = 6  # framebuffer sets (width, height, layers) kept alive
+_MAX_CACHED_MASKS = 256  # per scene: culling masks whose draw arguments are kept
 
 _VERTEX_DTYPE = np.dtype([("position", "<f4", 3), ("normal", "<f4", 3), ("color", "u1", 4)])
 
@@ -133,6 +135,10 @@ def clip_from_cam(yfov_rad: float, aspect: float, znear: float, zfar: float) -> 
     P[2, 3] = 2.0 * zfar * znear / (znear - zfar)
     P[3, 2] = -1.0
     return P
+
+
+def _cat(arrays: list[np.ndarray], empty: np.ndarray) -> np.ndarray:
+    return np.concatenate(arrays) if arrays else empty
 
 
 def metric_depth(window_depth: np.ndarray, znear: float, zfar: float) -> np.ndarray:
@@ -198,10 +204,11 @@ class _Program:
 
 
 class _GpuScene:
-    """A scene's vertex buffer, culling runs and light uniforms (uploaded once).
+    """A scene's vertex and index buffers, culling runs and light uniforms (uploaded once).
 
     ``parts``: (first run, stop run, emission (3,)) per drawn mesh, in draw order (diffuse, lamps);
-    ``runs``: all parts' runs, in faces from the start of the buffer.
+    ``runs``: all parts' runs, in faces from the start of the index buffer; ``corners``: their
+    boxes' homogeneous corners for :func:`~synth_scenes.culling.visible_boxes`.
     """
 
     def __init__(self, scene: Scene):
@@ -226,13 +233,15 @@ class _GpuScene:
             offset += len(tri)
             n_runs += len(runs)
         self.parts = parts
-        self.runs = FaceRuns(
-            np.concatenate([r.first for r in run_list]) if run_list else np.zeros(0, np.int64),
-            np.concatenate([r.count for r in run_list]) if run_list else np.zeros(0, np.int64),
-            np.concatenate([r.lo for r in run_list]) if run_list else np.zeros((0, 3)),
-            np.concatenate([r.hi for r in run_list]) if run_list else np.zeros((0, 3)),
-        )
         self.faces = offset
+        self.runs = FaceRuns(
+            _cat([r.first for r in run_list], np.zeros(0, np.int64)),
+            _cat([r.count for r in run_list], np.zeros(0, np.int64)),
+            _cat([r.lo for r in run_list], np.zeros((0, 3))),
+            _cat([r.hi for r in run_list], np.zeros((0, 3))),
+        )
+        self.corners = box_corners(self.runs.lo, self.runs.hi)
+        self._ranges: collections.OrderedDict[bytes, list] = collections.OrderedDict()
         self.ambient = np.asarray(preset.ambient, dtype=np.float32)
         lights = scene.directional_lights()
         if len(lights) > MAX_DIRECTIONAL_LIGHTS:
@@ -243,13 +252,21 @@ class _GpuScene:
             d = np.asarray(direction, dtype=np.float64)
             self.light_to[i] = -d / np.linalg.norm(d)
             self.light_rgb[i] = DIFFUSE_GAIN * float(intensity) * np.asarray(color, dtype=np.float64)
+        # identical vertices (position, normal, colour) are shared through the index buffer: fewer
+        # vertex-shader runs, the same pixels (a face's three vertices keep its own normal and colour)
+        data = _cat(chunks, np.zeros(0, dtype=_VERTEX_DTYPE))
+        unique, inverse = np.unique(data.view(np.dtype((np.void, _VERTEX_DTYPE.itemsize))), return_inverse=True)
+        indices = inverse.reshape(-1).astype(np.uint32)
+        data = unique.view(_VERTEX_DTYPE).reshape(-1)
+        self.vertices = len(data)
         self.vao = int(GL.glGenVertexArrays(1))
-        self.vbo = int(GL.glGenBuffers(1))
+        self.vbo, self.ibo = (int(b) for b in GL.glGenBuffers(2))
         GL.glBindVertexArray(self.vao)
         GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self.vbo)
-        data = np.concatenate(chunks) if chunks else np.zeros(0, dtype=_VERTEX_DTYPE)
+        GL.glBindBuffer(GL.GL_ELEMENT_ARRAY_BUFFER, self.ibo)  # recorded in the vertex array
         if len(data):
             GL.glBufferData(GL.GL_ARRAY_BUFFER, data.nbytes, data, GL.GL_STATIC_DRAW)
+            GL.glBufferData(GL.GL_ELEMENT_ARRAY_BUFFER, indices.nbytes, indices, GL.GL_STATIC_DRAW)
         stride = _VERTEX_DTYPE.itemsize
         for loc, name, size, gltype, normalized in (
             (0, "position", 3, GL.GL_FLOAT, GL.GL_FALSE),
@@ -262,9 +279,29 @@ class _GpuScene:
             )
         GL.glBindVertexArray(0)
         GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
+        GL.glBindBuffer(GL.GL_ELEMENT_ARRAY_BUFFER, 0)
 
-    def handles(self) -> tuple[int, int]:
-        return self.vao, self.vbo
+    def handles(self) -> tuple[int, int, int]:
+        return self.vao, self.vbo, self.ibo
+
+    def draws(self, keep: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Multi-draw arguments for the runs in ``keep`` (R,) bool, per part in draw order:
+        (emission (3,) float32, byte offsets into the index buffer (D,) uint64, index counts (D,) int32).
+        Cached by mask (consecutive views mostly see the same runs)."""
+        key = keep.tobytes()
+        out = self._ranges.get(key)
+        if out is not None:
+            self._ranges.move_to_end(key)
+            return out
+        out = []
+        for r0, r1, emission in self.parts:
+            first, count = merge_ranges(self.runs.first[r0:r1], self.runs.count[r0:r1], keep[r0:r1])
+            if len(first):
+                out.append((emission, (first * 12).astype(np.uint64), (count * 3).astype(np.int32)))
+        self._ranges[key] = out
+        if len(self._ranges) > _MAX_CACHED_MASKS:
+            self._ranges.popitem(last=False)
+        return out
 
 
 class _Targets:
@@ -311,16 +348,23 @@ class _Targets:
 
 # ---------------------------------------------------------------------------------------- renderer
 class _Raw:
-    """PyOpenGL's unwrapped entry points for the per-view calls (pointer arguments as ``c_void_p``)."""
+    """PyOpenGL's unwrapped entry points for the calls made per pass and per view
+    (no argument conversion; pointers passed as ``c_void_p``)."""
 
     def __init__(self):
-        from OpenGL.raw.GL.VERSION import GL_1_1, GL_1_4, GL_2_0  # noqa: PLC0415 - deferred like _gl()
+        from OpenGL.raw.GL.VERSION import GL_1_0, GL_1_1, GL_1_4, GL_2_0, GL_3_0  # noqa: PLC0415 - as _gl()
 
+        self.bind_framebuffer = GL_3_0.glBindFramebuffer
+        self.bind_vertex_array = GL_3_0.glBindVertexArray
+        self.bind_texture = GL_1_1.glBindTexture
+        self.use_program = GL_2_0.glUseProgram
+        self.viewport = GL_1_0.glViewport
+        self.clear = GL_1_0.glClear
         self.uniform_matrix4fv = GL_2_0.glUniformMatrix4fv
         self.uniform3fv = GL_2_0.glUniform3fv
         self.uniform1f = GL_2_0.glUniform1f
         self.uniform1i = GL_2_0.glUniform1i
-        self.multi_draw_arrays = GL_1_4.glMultiDrawArrays
+        self.multi_draw_elements = GL_1_4.glMultiDrawElements
         self.get_tex_image = GL_1_1.glGetTexImage
 
 
@@ -344,7 +388,7 @@ class LeanRasterizer:
         self.vertex_layer: bool | None = None
         self._scenes: weakref.WeakKeyDictionary[Scene, _GpuScene] = weakref.WeakKeyDictionary()
         self._targets: collections.OrderedDict[tuple[int, int, int], _Targets] = collections.OrderedDict()
-        self._garbage: list[tuple[int, int]] = []  # (vao, vbo) of collected scenes, freed in the GL thread
+        self._garbage: list[tuple[int, int, int]] = []  # (vao, vbo, ibo) of collected scenes, freed in the GL thread
         self._garbage_lock = threading.Lock()
         self._uniform_scene: _GpuScene | None = None  # whose light uniforms the program holds
         self.profile = False
@@ -364,9 +408,9 @@ class LeanRasterizer:
         if self._garbage:
             with self._garbage_lock:
                 garbage, self._garbage = self._garbage, []
-            for vao, vbo in garbage:
+            for vao, vbo, ibo in garbage:
                 GL.glDeleteVertexArrays(1, [vao])
-                GL.glDeleteBuffers(1, [vbo])
+                GL.glDeleteBuffers(2, [vbo, ibo])
 
     def _gpu_scene(self, scene: Scene) -> _GpuScene:
         gs = self._scenes.get(scene)
@@ -376,7 +420,7 @@ class LeanRasterizer:
             weakref.finalize(scene, self._collect, gs.handles())
         return gs
 
-    def _collect(self, handles: tuple[int, int]) -> None:
+    def _collect(self, handles: tuple[int, int, int]) -> None:
         with self._garbage_lock:
             self._garbage.append(handles)
 
@@ -461,49 +505,43 @@ class LeanRasterizer:
         if fresh_state:
             self._set_state(GL)
             self._uniform_scene = None
-        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, tg.fbos[0])
-        GL.glViewport(0, 0, width, height)
-        GL.glUseProgram(self._program.id)
+        raw.bind_framebuffer(GL.GL_FRAMEBUFFER, tg.fbos[0])
+        raw.viewport(0, 0, width, height)
+        raw.use_program(self._program.id)
         if self._uniform_scene is not gs:
             GL.glUniform3fv(loc["ambient"], 1, gs.ambient)
             GL.glUniform3fv(loc["light_to"], 4, gs.light_to)
             GL.glUniform3fv(loc["light_rgb"], 4, gs.light_rgb)
             self._uniform_scene = gs
-        GL.glBindVertexArray(gs.vao)
-        # per-view arrays, addressed by pointer in the loop below
+        raw.bind_vertex_array(gs.vao)
         mvp = np.ascontiguousarray(np.swapaxes(clip_from_world, 1, 2), dtype=np.float32)  # column-major (n, 4, 4)
-        runs = gs.runs
         if self.cull:
-            keep = visible_runs(clip_from_world, runs.lo, runs.hi)  # (n, R)
+            keep = visible_boxes(clip_from_world, gs.corners)  # (n, R)
         else:
-            keep = np.ones((n, len(runs)), dtype=bool)
-        ranges = []  # per view and part: (emission, first vertices int32, counts int32)
-        for i in range(n):
-            view = []
-            for r0, r1, emission in gs.parts:
-                first, count = merge_ranges(runs.first[r0:r1], runs.count[r0:r1], keep[i, r0:r1])
-                if len(first):
-                    view.append((emission, (first * 3).astype(np.int32), (count * 3).astype(np.int32)))
-            ranges.append(view)
+            keep = np.ones((n, len(gs.runs)), dtype=bool)
         if self.vertex_layer:
-            GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)  # all layers
+            raw.clear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)  # all layers
         base, last_emission = mvp.ctypes.data, None
         for i in range(n):
             if not self.vertex_layer:
-                GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, tg.fbos[i])
-                GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+                raw.bind_framebuffer(GL.GL_FRAMEBUFFER, tg.fbos[i])
+                raw.clear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
             raw.uniform_matrix4fv(loc["clip_from_world"], 1, GL.GL_FALSE, ctypes.c_void_p(base + 64 * i))
             raw.uniform1f(loc["light_scale"], float(light_scale[i]))
             raw.uniform1i(loc["layer"], i)
-            for emission, first, count in ranges[i]:
+            for emission, offsets, counts in gs.draws(keep[i]):
                 if emission is not last_emission:
                     raw.uniform3fv(loc["emission"], 1, ctypes.c_void_p(emission.ctypes.data))
                     last_emission = emission
-                raw.multi_draw_arrays(
-                    GL.GL_TRIANGLES, ctypes.c_void_p(first.ctypes.data), ctypes.c_void_p(count.ctypes.data), len(first)
+                raw.multi_draw_elements(
+                    GL.GL_TRIANGLES,
+                    ctypes.c_void_p(counts.ctypes.data),
+                    GL.GL_UNSIGNED_INT,
+                    ctypes.c_void_p(offsets.ctypes.data),
+                    len(counts),
                 )
-        GL.glBindVertexArray(0)
-        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
+        raw.bind_vertex_array(0)
+        raw.bind_framebuffer(GL.GL_FRAMEBUFFER, 0)
         if self.profile:  # split the submission from llvmpipe's rasterisation (which the readback waits for)
             t1 = time.perf_counter()
             GL.glFinish()
@@ -520,9 +558,10 @@ class LeanRasterizer:
 
     def _read(self, GL, texture: int, fmt, gltype, out: np.ndarray) -> None:
         """All layers of a 2-D array texture into ``out`` (layers, H, W[, 3]) with one ``glGetTexImage``."""
-        GL.glBindTexture(GL.GL_TEXTURE_2D_ARRAY, texture)
-        self._raw.get_tex_image(GL.GL_TEXTURE_2D_ARRAY, 0, fmt, gltype, ctypes.c_void_p(out.ctypes.data))
-        GL.glBindTexture(GL.GL_TEXTURE_2D_ARRAY, 0)
+        raw = self._raw
+        raw.bind_texture(GL.GL_TEXTURE_2D_ARRAY, texture)
+        raw.get_tex_image(GL.GL_TEXTURE_2D_ARRAY, 0, fmt, gltype, ctypes.c_void_p(out.ctypes.data))
+        raw.bind_texture(GL.GL_TEXTURE_2D_ARRAY, 0)
 
 
 _lean: LeanRasterizer | None = None

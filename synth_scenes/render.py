@@ -38,6 +38,7 @@ BACKENDS = ("lean", "pyrender")
 """Renderer backends: ``lean`` (default) and ``pyrender``."""
 
 _BACKEND_FACTORIES = {"lean": lean_rasterizer, "pyrender": pyrender_backend}
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 
 
 def _check_backend(backend: str) -> str:
@@ -51,13 +52,14 @@ def _check_poses(world_from_cam) -> np.ndarray:
     T = np.asarray(world_from_cam, dtype=float)
     if T.ndim != 3 or T.shape[1:] != (4, 4):
         raise ValueError(f"world_from_cam must have shape (N, 4, 4), got {T.shape}")
-    if not np.all(np.isfinite(T)):
+    if len(T) == 0:
+        return T
+    if not np.isfinite(T).all():
         raise ValueError("world_from_cam must be finite")
     R = T[:, :3, :3]
-    eye = np.broadcast_to(np.eye(3), R.shape)
-    if not np.allclose(np.swapaxes(R, 1, 2) @ R, eye, atol=1e-5) or np.any(np.linalg.det(R) < 0):
+    if np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max() > 1e-5 or (np.linalg.det(R) < 0).any():
         raise ValueError("world_from_cam rotation must be orthonormal with det +1")
-    if not np.allclose(T[:, 3], (0.0, 0.0, 0.0, 1.0)):
+    if np.abs(T[:, 3] - _LAST_ROW).max() > 1e-5:
         raise ValueError("world_from_cam last row must be (0, 0, 0, 1)")
     return np.ascontiguousarray(T)
 

@@ -102,15 +102,16 @@ def test_gl_buffers_of_collected_scenes_are_freed(gl_ok):
     scene = make_scene("room", seed=123)
     lean.render(scene, scene.mapped_trajectory(1), 16, 16, 70.0, np.ones(1), False)
     assert lean.cached(scene)
-    vao, vbo = lean._scenes[scene].handles()
-    assert GL.glIsBuffer(vbo)
+    handles = lean._scenes[scene].handles()
+    assert GL.glIsBuffer(handles[1]) and GL.glIsBuffer(handles[2])
     del scene
     gc.collect()
-    assert (vao, vbo) in lean._garbage
+    assert handles in lean._garbage
     other = make_scene("room", seed=124)
     lean.render(other, other.mapped_trajectory(1), 16, 16, 70.0, np.ones(1), False)
-    assert (vao, vbo) not in lean._garbage
-    assert not GL.glIsBuffer(vbo) or lean._scenes[other].vbo == vbo  # freed (or its id reused)
+    assert handles not in lean._garbage
+    reused = set(lean._scenes[other].handles()[1:])
+    assert all(not GL.glIsBuffer(b) or b in reused for b in handles[1:])  # freed (or the id reused)
 
 
 def test_profile_splits_the_frame_time(gl_ok):
