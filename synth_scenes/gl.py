@@ -6,18 +6,35 @@ The GL platform is chosen by the environment variable ``PYOPENGL_PLATFORM``:
 The variable is read by PyOpenGL when it is first imported, so it cannot be switched
 inside a running process.
 
-Two pyrender 0.1.45 quirks are handled here, and only here:
+The context: ONE per process, created through pyrender's ``OffscreenRenderer`` (its EGL
+platform code; for OSMesa, our :class:`_OSMesaPlatform`, see below) and shared by both
+renderer backends: pyrender draws through that ``OffscreenRenderer``
+(:func:`shared_offscreen_renderer`), the lean renderer (:mod:`synth_scenes.raster`) draws with
+PyOpenGL on the same context after :func:`make_context_current`, holding :data:`context_lock`.
+Both render into their own framebuffer objects.
+
+pyrender 0.1.45 quirks handled here, and only here:
 
 * it uses ``np.infty``, removed in NumPy 2: :func:`ensure_numpy_compat` restores the alias
   before pyrender is imported;
 * ``OffscreenRenderer.delete()`` tears down the process-wide EGL display, which breaks every
   other renderer in the process. :func:`shared_offscreen_renderer` therefore keeps ONE
   lazily created ``OffscreenRenderer`` per process; a new viewport size only changes its
-  viewport (framebuffers are resized by pyrender), and it is never deleted before exit.
+  viewport (framebuffers are resized by pyrender), and it is never deleted before exit;
+* its OSMesa platform needs ``OSMesaCreateContextAttribs``, which PyOpenGL 3.1.0 (the version
+  pyrender pins) does not wrap, and PyOpenGL 3.1.0 keys its per-context caches on an
+  unhashable OSMesa context pointer: :class:`_OSMesaPlatform` creates the context through
+  ctypes on the OSMesa library PyOpenGL loaded, hands PyOpenGL the context's address, and
+  renders into framebuffer objects as with EGL.
+
+Libraries that bundle their own LLVM (triton) are imported before OpenGL is (see
+:func:`_preload_llvm_users`).
 """
 
 from __future__ import annotations
 
+import ctypes
+import importlib.util
 import logging
 import os
 import threading
@@ -104,21 +121,104 @@ _last_user: object = None  # who drew on the shared context last (see make_conte
 
 
 def _preload_llvm_users() -> None:
-    """Load libraries that bundle their own LLVM *before* Mesa's llvmpipe creates a context.
+    """Load libraries that bundle their own LLVM *before* Mesa's llvmpipe is loaded.
 
     Measured here: with torch's CUDA wheels, importing ``triton`` (torchvision imports it through
-    torch._dynamo) after an EGL/llvmpipe context exists segfaults the process; in the other order
-    both work. So if triton is installed it is imported first. Set CVAE_RELOC_NO_PRELOAD=1 to skip.
+    torch._dynamo) after an EGL/llvmpipe context exists segfaults the process, and so does
+    importing it after PyOpenGL loaded libOSMesa (``PYOPENGL_PLATFORM=osmesa``); in the other
+    order both work. So if triton is installed it is imported first, before pyrender and
+    OpenGL. Set CVAE_RELOC_NO_PRELOAD=1 to skip.
     """
     if os.environ.get("CVAE_RELOC_NO_PRELOAD", "") not in ("", "0"):
         return
-    import importlib.util
-
     if importlib.util.find_spec("triton") is not None:
         try:
-            import triton  # noqa: F401
+            import triton  # noqa: F401, PLC0415 - optional; only its load order matters (see above)
         except Exception as exc:  # pragma: no cover - a broken triton must not break rendering
             logger.debug("could not preload triton: %r", exc)
+
+
+# OSMesa attribute names (GL/osmesa.h); PyOpenGL 3.1.0 lacks the last four.
+_OSMESA_FORMAT, _OSMESA_RGBA, _OSMESA_DEPTH_BITS = 0x22, 0x1908, 0x30
+_OSMESA_PROFILE, _OSMESA_CORE_PROFILE = 0x33, 0x34
+_OSMESA_CONTEXT_MAJOR_VERSION, _OSMESA_CONTEXT_MINOR_VERSION = 0x36, 0x37
+
+
+class _OSMesaPlatform:
+    """A pyrender platform on OSMesa: a GL 3.3 core context made with ``OSMesaCreateContextAttribs``
+    through ctypes; drawing goes to framebuffer objects, the OSMesa buffer itself stays 8 x 8."""
+
+    _BUFFER = 8
+
+    def __init__(self, viewport_width: int, viewport_height: int):
+        self.viewport_width, self.viewport_height = viewport_width, viewport_height
+        self._context = None
+        self._buffer = None
+
+    def init_context(self) -> None:
+        from OpenGL import platform  # noqa: PLC0415 - deferred: PYOPENGL_PLATFORM must be set first
+
+        lib = platform.PLATFORM.OSMesa
+        # PyOpenGL 3.1.0 returns the current OSMesa context as an unhashable ctypes pointer, which its
+        # per-context caches cannot key on: hand it the address instead.
+        get_current = lib.OSMesaGetCurrentContext
+        get_current.restype = ctypes.c_void_p
+
+        def current_context() -> int:
+            return get_current() or 0
+
+        platform.PLATFORM.GetCurrentContext = current_context
+        platform.GetCurrentContext = current_context
+        create = lib.OSMesaCreateContextAttribs
+        create.restype, create.argtypes = ctypes.c_void_p, [ctypes.POINTER(ctypes.c_int), ctypes.c_void_p]
+        attribs = (ctypes.c_int * 11)(
+            _OSMESA_FORMAT,
+            _OSMESA_RGBA,
+            _OSMESA_DEPTH_BITS,
+            24,
+            _OSMESA_PROFILE,
+            _OSMESA_CORE_PROFILE,
+            _OSMESA_CONTEXT_MAJOR_VERSION,
+            3,
+            _OSMESA_CONTEXT_MINOR_VERSION,
+            3,
+            0,
+        )
+        self._context = create(attribs, None)
+        if not self._context:
+            raise RuntimeError("OSMesaCreateContextAttribs returned no context (GL 3.3 core)")
+        self._buffer = (ctypes.c_ubyte * (4 * self._BUFFER * self._BUFFER))()
+        self._make_current = lib.OSMesaMakeCurrent
+        self._make_current.restype = ctypes.c_ubyte
+        self._make_current.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint, ctypes.c_int, ctypes.c_int]
+
+    def make_current(self) -> None:
+        if not self._make_current(self._context, self._buffer, 0x1401, self._BUFFER, self._BUFFER):  # GL_UNSIGNED_BYTE
+            raise RuntimeError("OSMesaMakeCurrent failed")
+
+    def make_uncurrent(self) -> None:
+        pass
+
+    def delete_context(self) -> None:  # never called: the shared context lives until exit
+        pass
+
+    def supports_framebuffers(self) -> bool:
+        return True
+
+
+def _new_offscreen_renderer(pyrender: ModuleType, width: int, height: int) -> Any:
+    """pyrender's ``OffscreenRenderer`` on this platform (ours for OSMesa, see the module docstring)."""
+    if gl_platform() != "osmesa":
+        return pyrender.OffscreenRenderer(width, height)
+
+    class OSMesaOffscreenRenderer(pyrender.OffscreenRenderer):
+        def _create(self):
+            self._platform = _OSMesaPlatform(self.viewport_width, self.viewport_height)
+            self._platform.init_context()
+            self._platform.make_current()
+            self._renderer = pyrender.Renderer(self.viewport_width, self.viewport_height)
+
+    return OSMesaOffscreenRenderer(width, height)
 
 
 def _shared_context_locked(width: int, height: int) -> Any:
@@ -134,10 +234,10 @@ def _shared_context_locked(width: int, height: int) -> Any:
     if _offscreen is None:
         if _offscreen_error is not None:
             raise RenderingUnavailable(_offscreen_error)
-        pyrender = import_pyrender()
         _preload_llvm_users()
+        pyrender = import_pyrender()
         try:
-            _offscreen = pyrender.OffscreenRenderer(width, height)
+            _offscreen = _new_offscreen_renderer(pyrender, width, height)
         except Exception as exc:
             _offscreen_error = (
                 f"creating an off-screen GL context (PYOPENGL_PLATFORM={gl_platform()}) failed: {exc!r}. {INSTALL_HINT}"

@@ -1,6 +1,10 @@
 """synth_scenes/gl.py: platform choice, the NumPy 2 shim, RenderingUnavailable, the shared context, fork safety."""
 
+import ctypes.util
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -85,3 +89,36 @@ def test_forked_child_gets_rendering_unavailable(gl_ok, backend):
         os._exit(code)
     _, status = os.waitpid(pid, 0)
     assert os.waitstatus_to_exitcode(status) == 0
+
+
+_PLATFORM_SCRIPT = """
+import hashlib, sys
+import numpy as np
+from synth_scenes import get_renderer, make_scene
+from synth_scenes.gl import gl_platform
+scene = make_scene("corridor", landmarks=2, seed=3)
+poses = scene.test_poses(12, np.random.default_rng(5))
+h = hashlib.sha256()
+for backend in ("lean", "pyrender"):
+    rgb, depth = get_renderer(48, 40, backend=backend).render_many(scene, poses, depth=True)
+    h.update(rgb.tobytes())
+    h.update(depth.tobytes())
+print(gl_platform(), h.hexdigest())
+"""
+
+
+@pytest.mark.skipif(ctypes.util.find_library("OSMesa") is None, reason="libOSMesa is not installed (libosmesa6)")
+def test_osmesa_fallback_renders_the_same_bytes_as_egl(gl_ok):
+    outs = {}
+    for platform in ("egl", "osmesa"):
+        env = dict(os.environ, PYOPENGL_PLATFORM=platform)
+        root = str(Path(__file__).resolve().parents[2])
+        env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+        proc = subprocess.run(
+            [sys.executable, "-c", _PLATFORM_SCRIPT], capture_output=True, text=True, env=env, timeout=300
+        )
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        name, digest = proc.stdout.split()[-2:]
+        assert name == platform
+        outs[platform] = digest
+    assert outs["egl"] == outs["osmesa"]
