@@ -3,9 +3,9 @@
     PYOPENGL_PLATFORM=egl python examples/bench_render.py [--frames 200] [--miniworld-path DIR]
 
 All figures come from this one run on this machine; on a shared machine compare ratios, not
-absolute rates. Each rate is the best of ``--reps`` interleaved repetitions (frames/s of
-``Renderer.render``, lit, RGB only, after a warm-up); ``cpu_fps`` divides by the process CPU
-time instead (all llvmpipe threads included).
+absolute rates. Each rate is the best of ``--reps`` repetitions, interleaved with the rates it
+is compared with (frames/s of ``Renderer.render``, lit, RGB only, after a warm-up);
+``cpu_fps`` divides by the process CPU time instead (all llvmpipe threads included).
 
 * ``render_fps[backend][family][size]`` at 64, 128 and 224 px, backends ``lean`` and ``pyrender``.
 * ``batch_128``: ``Renderer.render_many`` with K = 8 and 32 views per call against single views.
@@ -70,14 +70,20 @@ def _render_all(renderer: Renderer, scene, poses, k: int = 1) -> None:
             renderer.render_many(scene, poses[i : i + k])
 
 
-def _best_fps(renderer, scene, poses, reps: int, k: int = 1) -> tuple[float, float]:
-    """Best-of-``reps`` (wall fps, cpu fps) after one warm-up call."""
-    _render_all(renderer, scene, poses[: max(k, 5)], k)
-    best_wall, best_cpu = 0.0, 0.0
+def _interleaved_fps(cases: dict, reps: int) -> dict:
+    """Best-of-``reps`` (wall fps, cpu fps) per case; ``cases``: name -> (renderer, scene, poses, k).
+
+    Every repetition runs each case once, in turn, so that a change of machine load hits all
+    cases alike; one warm-up call per case first."""
+    for renderer, scene, poses, k in cases.values():
+        _render_all(renderer, scene, poses[: max(k, 5)], k)
+    best = {name: (0.0, 0.0) for name in cases}
     for _ in range(reps):
-        wall, cpu = _timed(lambda: _render_all(renderer, scene, poses, k))
-        best_wall, best_cpu = max(best_wall, len(poses) / wall), max(best_cpu, len(poses) / max(cpu, 1e-9))
-    return round(best_wall, 1), round(best_cpu, 1)
+        for name, (renderer, scene, poses, k) in cases.items():
+            wall, cpu = _timed(lambda r=renderer, s=scene, p=poses, k=k: _render_all(r, s, p, k))
+            n = len(poses)
+            best[name] = (max(best[name][0], n / wall), max(best[name][1], n / max(cpu, 1e-9)))
+    return {name: (round(w, 1), round(c, 1)) for name, (w, c) in best.items()}
 
 
 # ---------------------------------------------------------------------------------------- sections
@@ -90,21 +96,25 @@ def render_rates(frames: int, pyrender_frames: int, reps: int) -> dict:
         for backend in ("lean", "pyrender"):
             out["fps"][backend][family], out["cpu_fps"][backend][family] = {}, {}
         for size in SIZES:
-            for backend, n in (("lean", frames), ("pyrender", pyrender_frames)):
-                wall, cpu = _best_fps(get_renderer(size, size, backend=backend), scene, poses[:n], reps)
+            cases = {
+                backend: (get_renderer(size, size, backend=backend), scene, poses[:n], 1)
+                for backend, n in (("lean", frames), ("pyrender", pyrender_frames))
+            }
+            for backend, (wall, cpu) in _interleaved_fps(cases, reps).items():
                 out["fps"][backend][family][str(size)] = wall
                 out["cpu_fps"][backend][family][str(size)] = cpu
     return out
 
 
 def batch_rates(frames: int, reps: int, size: int = 128) -> dict:
-    """Lean fps at ``size`` px: single views against render_many with K = 8 and 32."""
+    """Lean fps at ``size`` px: single views against render_many with K = 8 and 32 (interleaved)."""
     out = {}
     r = get_renderer(size, size)
     for family in FAMILIES:
         scene = make_scene(family)
         poses = scene.test_poses(frames, np.random.default_rng(0))
-        row = {f"k{k}_fps": _best_fps(r, scene, poses, reps, k)[0] for k in (1, 8, 32)}
+        rates = _interleaved_fps({f"k{k}_fps": (r, scene, poses, k) for k in (1, 8, 32)}, reps)
+        row = {name: wall for name, (wall, _) in rates.items()}
         row["k8_speedup"] = round(row["k8_fps"] / row["k1_fps"], 2)
         row["k32_speedup"] = round(row["k32_fps"] / row["k1_fps"], 2)
         out[family] = row
@@ -228,12 +238,12 @@ def _thread_worker(frames: int) -> None:
     scene = make_scene("corridor")
     poses = scene.test_poses(frames, np.random.default_rng(0))
     lean, pyr = get_renderer(128, 128), get_renderer(128, 128, backend="pyrender")
-    out = {
-        "lean_fps": _best_fps(lean, scene, poses, 2)[0],
-        "lean_k32_fps": _best_fps(lean, scene, poses, 2, k=32)[0],
-        "pyrender_fps": _best_fps(pyr, scene, poses[: max(frames // 3, 30)], 2)[0],
+    cases = {
+        "lean_fps": (lean, scene, poses, 1),
+        "lean_k32_fps": (lean, scene, poses, 32),
+        "pyrender_fps": (pyr, scene, poses[: max(frames // 3, 30)], 1),
     }
-    print(json.dumps(out))
+    print(json.dumps({name: wall for name, (wall, _) in _interleaved_fps(cases, 2).items()}))
 
 
 def thread_effect(frames: int) -> dict:
@@ -389,7 +399,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=200, help="lean frames per family and size")
     parser.add_argument("--pyrender-frames", type=int, default=100, help="pyrender frames per family and size")
-    parser.add_argument("--reps", type=int, default=2, help="interleaved repetitions (best is kept)")
+    parser.add_argument("--reps", type=int, default=3, help="interleaved repetitions (best is kept)")
     parser.add_argument(
         "--miniworld-steps", type=int, default=300, help="MiniWorld steps (and corridor frames) per rep"
     )
