@@ -51,6 +51,7 @@ __all__ = [
     "import_pyrender",
     "shared_offscreen_renderer",
     "make_context_current",
+    "release_context",
     "context_lock",
 ]
 
@@ -282,3 +283,20 @@ def make_context_current(user: object) -> bool:
         _last_user = user
     offscreen._platform.make_current()
     return changed
+
+
+def release_context() -> None:
+    """Make the shared context not current in this thread, so that another thread can make it
+    current next (pyrender's EGL platform never does). No-op before the context exists."""
+    with _lock:
+        offscreen = _offscreen if _offscreen_pid == os.getpid() else None
+    if offscreen is None:
+        return
+    platform = offscreen._platform
+    display = getattr(platform, "_egl_display", None)
+    if display is not None:
+        from OpenGL import EGL  # noqa: PLC0415 - deferred: PYOPENGL_PLATFORM must be set first
+
+        EGL.eglMakeCurrent(display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE, EGL.EGL_NO_CONTEXT)
+    else:
+        platform.make_uncurrent()

@@ -176,17 +176,20 @@ class PyrenderBackend:
         z = np.empty((n, height, width), dtype=np.float32) if depth else None
         with G.context_lock:
             offscreen = G.shared_offscreen_renderer(width, height)
-            gl = self.gl_scene(scene)
-            cam = gl.camera_node.camera
-            cam.yfov = math.radians(yfov_deg)
-            cam.znear, cam.zfar = scene.params.znear, scene.params.zfar
-            for i in range(n):
-                gl.scene.set_pose(gl.camera_node, world_from_cam[i])
-                gl.set_light_scale(float(light_scale[i]))
-                color, zi = offscreen.render(gl.scene)
-                rgb[i] = color[..., :3]
-                if depth:
-                    z[i] = zi
+            try:
+                gl = self.gl_scene(scene)
+                cam = gl.camera_node.camera
+                cam.yfov = math.radians(yfov_deg)
+                cam.znear, cam.zfar = scene.params.znear, scene.params.zfar
+                for i in range(n):
+                    gl.scene.set_pose(gl.camera_node, world_from_cam[i])
+                    gl.set_light_scale(float(light_scale[i]))
+                    color, zi = offscreen.render(gl.scene)
+                    rgb[i] = color[..., :3]
+                    if depth:
+                        z[i] = zi
+            finally:
+                G.release_context()  # another thread may render next
         return rgb, z
 
 

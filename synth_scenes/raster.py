@@ -463,21 +463,27 @@ class LeanRasterizer:
         clip_from_world = P @ cam_from_world(world_from_cam)  # (N, 4, 4) float64
         with G.context_lock:
             fresh_state = G.make_context_current(self)
-            self._setup()
-            gs = self._gpu_scene(scene)
-            for start in range(0, n, MAX_LAYERS):
-                stop = min(n, start + MAX_LAYERS)
-                tg = self._pass(
-                    gs, clip_from_world[start:stop], light_scale[start:stop], width, height, depth, fresh_state
-                )
-                fresh_state = False
-                t0 = time.perf_counter()
-                rgb[start:stop] = tg.rgb[:, ::-1]  # GL rows run bottom-up
-                if depth:
-                    z[start:stop] = metric_depth(tg.zbuf[:, ::-1], scene.params.znear, scene.params.zfar)
-                if self.profile:
-                    self.timings["numpy"] += time.perf_counter() - t0
+            try:
+                self._draw_passes(scene, clip_from_world, light_scale, width, height, depth, fresh_state, rgb, z)
+            finally:
+                G.release_context()  # another thread may render next
         return rgb, z
+
+    def _draw_passes(self, scene, clip_from_world, light_scale, width, height, depth, fresh_state, rgb, z) -> None:
+        """All passes of :meth:`render` (the context is current), filling ``rgb`` and ``z``."""
+        self._setup()
+        gs = self._gpu_scene(scene)
+        n = len(clip_from_world)
+        for start in range(0, n, MAX_LAYERS):
+            stop = min(n, start + MAX_LAYERS)
+            tg = self._pass(gs, clip_from_world[start:stop], light_scale[start:stop], width, height, depth, fresh_state)
+            fresh_state = False
+            t0 = time.perf_counter()
+            rgb[start:stop] = tg.rgb[:, ::-1]  # GL rows run bottom-up
+            if depth:
+                z[start:stop] = metric_depth(tg.zbuf[:, ::-1], scene.params.znear, scene.params.zfar)
+            if self.profile:
+                self.timings["numpy"] += time.perf_counter() - t0
 
     def _set_state(self, GL) -> None:
         """The fixed-function state of every pass (set again after another user of the context drew)."""

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from synth_scenes import look_at, make_scene
+from synth_scenes import gl, look_at, make_scene
 from synth_scenes import meshes as M
 from synth_scenes.gl import import_pyrender
 from synth_scenes.raster import (
@@ -98,12 +98,20 @@ def test_culling_and_layer_fallback_change_no_pixel(gl_ok, family):
 def test_gl_buffers_of_collected_scenes_are_freed(gl_ok):
     from OpenGL import GL  # noqa: PLC0415 - only once gl_ok says a GL platform works
 
+    def live(buffers):
+        with gl.context_lock:
+            gl.make_context_current(object())
+            try:
+                return [bool(GL.glIsBuffer(b)) for b in buffers]
+            finally:
+                gl.release_context()
+
     lean = lean_rasterizer()
     scene = make_scene("room", seed=123)
     lean.render(scene, scene.mapped_trajectory(1), 16, 16, 70.0, np.ones(1), False)
     assert lean.cached(scene)
     handles = lean._scenes[scene].handles()
-    assert GL.glIsBuffer(handles[1]) and GL.glIsBuffer(handles[2])
+    assert live(handles[1:]) == [True, True]
     del scene
     gc.collect()
     assert handles in lean._garbage
@@ -111,7 +119,7 @@ def test_gl_buffers_of_collected_scenes_are_freed(gl_ok):
     lean.render(other, other.mapped_trajectory(1), 16, 16, 70.0, np.ones(1), False)
     assert handles not in lean._garbage
     reused = set(lean._scenes[other].handles()[1:])
-    assert all(not GL.glIsBuffer(b) or b in reused for b in handles[1:])  # freed (or the id reused)
+    assert all(not alive or b in reused for b, alive in zip(handles[1:], live(handles[1:])))  # freed or reused
 
 
 def test_profile_splits_the_frame_time(gl_ok):

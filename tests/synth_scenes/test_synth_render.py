@@ -4,6 +4,7 @@ import hashlib
 import os
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -285,3 +286,28 @@ def test_images_are_fresh_arrays(renderer, scenes):
     renderer.render(scene, poses[3])
     np.testing.assert_array_equal(a, keep)
     assert hashlib.sha256(a.tobytes()).hexdigest() == hashlib.sha256(keep.tobytes()).hexdigest()
+
+
+def test_backends_render_from_several_threads(gl_ok, scenes):
+    """The shared context is released after each call, so any thread can render next (serialised)."""
+    scene = scenes["room"]
+    poses = scene.mapped_trajectory(6)
+    expected = {b: Renderer(32, 24, backend=b).render_many(scene, poses) for b in BACKENDS}
+    results, errors = {}, []
+
+    def work(b):
+        try:
+            r = Renderer(32, 24, backend=b)
+            results[b] = np.stack([r.render(scene, T) for T in poses])
+        except Exception as exc:  # reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work, args=(b,)) for b in BACKENDS]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert not errors, errors
+    for b in BACKENDS:
+        np.testing.assert_array_equal(results[b], expected[b])
+    np.testing.assert_array_equal(Renderer(32, 24).render(scene, poses[0]), expected["lean"][0])
