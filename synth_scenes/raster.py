@@ -172,11 +172,12 @@ def _compile(GL, source: str, kind) -> int:
 class _Program:
     """The linked lean shader program and its uniform locations."""
 
-    def __init__(self, vertex_layer: bool):
+    def __init__(self, layer_extension: str | None):
+        """``layer_extension``: the GL extension that lets the vertex shader set ``gl_Layer`` (or None)."""
         GL = _gl()
         vs_src = _VERTEX_SHADER.format(
-            layer_extension="#extension GL_ARB_shader_viewport_layer_array : require" if vertex_layer else "",
-            layer_statement="gl_Layer = layer;" if vertex_layer else "",
+            layer_extension=f"#extension {layer_extension} : require" if layer_extension else "",
+            layer_statement="gl_Layer = layer;" if layer_extension else "",
         )
         vs = _compile(GL, vs_src, GL.GL_VERTEX_SHADER)
         fs = _compile(GL, _FRAGMENT_SHADER, GL.GL_FRAGMENT_SHADER)
@@ -372,7 +373,8 @@ class LeanRasterizer:
     """Renders views of synth scenes with the lean shader (see the module docstring).
 
     ``vertex_layer=None`` picks the layer in the vertex shader when the GL has
-    ``GL_ARB_shader_viewport_layer_array`` and attaches one layer per view otherwise;
+    ``GL_ARB_shader_viewport_layer_array`` (or ``GL_AMD_vertex_shader_layer``) and attaches one
+    layer per view otherwise; ``vertex_layer=False`` always attaches;
     ``cull=False`` draws every face (for tests: it must give the same pixels).
     GL objects are created on first use, in the shared context of :mod:`synth_scenes.gl`.
     With ``profile = True`` each pass waits for the rasteriser (``glFinish``) and adds its
@@ -400,9 +402,11 @@ class LeanRasterizer:
         if self._program is None:
             n = GL.glGetIntegerv(GL.GL_NUM_EXTENSIONS)
             exts = {GL.glGetStringi(GL.GL_EXTENSIONS, i).decode() for i in range(int(n))}
-            has = any(e in exts for e in _LAYER_EXTENSIONS)
-            self.vertex_layer = has if self._want_vertex_layer is None else bool(self._want_vertex_layer and has)
-            self._program = _Program(self.vertex_layer)
+            ext = next((e for e in _LAYER_EXTENSIONS if e in exts), None)
+            if self._want_vertex_layer is False:
+                ext = None
+            self.vertex_layer = ext is not None
+            self._program = _Program(ext)
             self._raw = _Raw()
             logger.debug("lean renderer ready (layer from the vertex shader: %s)", self.vertex_layer)
         if self._garbage:
