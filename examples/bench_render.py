@@ -17,7 +17,8 @@ is compared with (frames/s of ``Renderer.render``, lit, RGB only, after a warm-u
   ``numpy`` (flip, crop, depth conversion); pyrender also with its ``FLAT`` shader
   (``shader_ms``: what the PBR shader costs) and both with ``depth=True``.
 * ``llvmpipe_threads``: the corridor at 128 px in a fresh process per ``LP_NUM_THREADS``
-  setting (default = llvmpipe's choice, one thread per CPU; 1; 0 = rasterise in the caller).
+  setting (default = llvmpipe's choice, one thread per CPU; 1; 0 = rasterise in the caller),
+  the settings alternating twice, best kept.
 * ``miniworld``: MiniWorld-Hallway-v0 and MiniWorld-FourRooms-v0 steps/s (random actions,
   headless pyglet on EGL, obs_width = obs_height) at 64 and 128 px, interleaved with the
   corridor (lean, single view and K = 32) in the same run, and the ratios. MiniWorld runs in a
@@ -246,29 +247,38 @@ def _thread_worker(frames: int) -> None:
     print(json.dumps({name: wall for name, (wall, _) in _interleaved_fps(cases, 2).items()}))
 
 
-def thread_effect(frames: int) -> dict:
-    out = {"cpu_count": os.cpu_count()}
-    for setting in (None, "1", "0"):
-        env = dict(os.environ)
-        env.pop("LP_NUM_THREADS", None)
-        if setting is not None:
-            env["LP_NUM_THREADS"] = setting
-        proc = subprocess.run(
-            [sys.executable, __file__, "--worker", "threads", "--frames", str(frames)],
-            capture_output=True,
-            text=True,
-            env=env,
-            timeout=600,
-        )
-        key = "default" if setting is None else f"LP_NUM_THREADS={setting}"
-        if proc.returncode != 0:
-            out[key] = {"error": proc.stderr.strip().splitlines()[-1:]}
-            continue
-        out[key] = json.loads(proc.stdout.strip().splitlines()[-1])
+def thread_effect(frames: int, cycles: int = 2) -> dict:
+    """Corridor 128 px fps per LP_NUM_THREADS setting, one fresh process per setting and cycle;
+    the settings alternate (``cycles`` times) and the best of each is kept."""
+    settings = {"default": None, "LP_NUM_THREADS=1": "1", "LP_NUM_THREADS=0": "0"}
+    out: dict = {"cpu_count": os.cpu_count(), "cycles": cycles}
+    for _ in range(cycles):
+        for key, setting in settings.items():
+            env = dict(os.environ)
+            env.pop("LP_NUM_THREADS", None)
+            if setting is not None:
+                env["LP_NUM_THREADS"] = setting
+            proc = subprocess.run(
+                [sys.executable, __file__, "--worker", "threads", "--frames", str(frames)],
+                capture_output=True,
+                text=True,
+                env=env,
+                timeout=600,
+            )
+            if proc.returncode != 0:
+                out[key] = {"error": proc.stderr.strip().splitlines()[-1:]}
+                continue
+            rates = json.loads(proc.stdout.strip().splitlines()[-1])
+            best = out.setdefault(key, {})
+            for name, value in rates.items():
+                best[name] = max(best.get(name, 0.0), value)
     if "lean_fps" in out.get("default", {}):
         for key in ("LP_NUM_THREADS=1", "LP_NUM_THREADS=0"):
             if "lean_fps" in out.get(key, {}):
                 out[key]["lean_ratio_to_default"] = round(out[key]["lean_fps"] / out["default"]["lean_fps"], 2)
+                out[key]["lean_k32_ratio_to_default"] = round(
+                    out[key]["lean_k32_fps"] / out["default"]["lean_k32_fps"], 2
+                )
     return out
 
 
