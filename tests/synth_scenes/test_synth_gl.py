@@ -1,11 +1,15 @@
-"""synth_scenes/gl.py: platform choice, the NumPy 2 shim, RenderingUnavailable, the shared context."""
+"""synth_scenes/gl.py: platform choice, the NumPy 2 shim, RenderingUnavailable, the shared context, fork safety."""
 
+import ctypes.util
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from synth_scenes import RenderingUnavailable, gl
+from synth_scenes import Renderer, RenderingUnavailable, gl, make_scene
 
 
 def test_platform_is_set_before_opengl_is_imported():
@@ -53,3 +57,68 @@ def test_one_shared_offscreen_renderer(gl_ok):
     assert (b.viewport_width, b.viewport_height) == (24, 20)
     with pytest.raises(ValueError):
         gl.shared_offscreen_renderer(0, 10)
+
+
+def test_make_context_current_reports_other_users(gl_ok):
+    me, other = object(), object()
+    gl.make_context_current(me)
+    assert gl.make_context_current(me) is False  # nobody else drew
+    assert gl.make_context_current(other) is True
+    assert gl.make_context_current(me) is True
+    gl.shared_offscreen_renderer(16, 16)  # pyrender may draw now
+    assert gl.make_context_current(me) is True
+    assert gl.make_context_current(me) is False
+
+
+@pytest.mark.parametrize("backend", ["lean", "pyrender"])
+def test_forked_child_gets_rendering_unavailable(gl_ok, backend):
+    """A child forked after the context exists gets a clear error instead of a hang."""
+    scene = make_scene("room", decor_per_wall=0)
+    r = Renderer(8, 8, backend=backend)
+    T = scene.mapped_trajectory(1)[0]
+    r.render(scene, T)  # the context exists in this process
+    pid = os.fork()
+    if pid == 0:  # child: exit code 0 only for the expected error
+        code = 1
+        try:
+            r.render(scene, T)
+        except RenderingUnavailable as exc:
+            code = 0 if "spawn" in str(exc) else 2
+        except BaseException:
+            code = 3
+        os._exit(code)
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
+
+
+_PLATFORM_SCRIPT = """
+import hashlib, sys
+import numpy as np
+from synth_scenes import get_renderer, make_scene
+from synth_scenes.gl import gl_platform
+scene = make_scene("corridor", landmarks=2, seed=3)
+poses = scene.test_poses(12, np.random.default_rng(5))
+h = hashlib.sha256()
+for backend in ("lean", "pyrender"):
+    rgb, depth = get_renderer(48, 40, backend=backend).render_many(scene, poses, depth=True)
+    h.update(rgb.tobytes())
+    h.update(depth.tobytes())
+print(gl_platform(), h.hexdigest())
+"""
+
+
+@pytest.mark.skipif(ctypes.util.find_library("OSMesa") is None, reason="libOSMesa is not installed (libosmesa6)")
+def test_osmesa_fallback_renders_the_same_bytes_as_egl(gl_ok):
+    outs = {}
+    for platform in ("egl", "osmesa"):
+        env = dict(os.environ, PYOPENGL_PLATFORM=platform)
+        root = str(Path(__file__).resolve().parents[2])
+        env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+        proc = subprocess.run(
+            [sys.executable, "-c", _PLATFORM_SCRIPT], capture_output=True, text=True, env=env, timeout=300
+        )
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        name, digest = proc.stdout.split()[-2:]
+        assert name == platform
+        outs[platform] = digest
+    assert outs["egl"] == outs["osmesa"]
