@@ -108,6 +108,11 @@ class ResNet18Features(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(self.norm(x))
 
+    def stages(self) -> list[nn.Module]:
+        """The network in input-to-output order: stem, layer1 .. layer4 (for partial fine-tuning)."""
+        n = self.net
+        return [nn.ModuleList([n.conv1, n.bn1]), n.layer1, n.layer2, n.layer3, n.layer4]
+
 
 class SmallCNN(nn.Module):
     """Four stride-2 conv/BN/ReLU blocks (32-64-128-256) and global average pooling: -> (B, 256)."""
@@ -131,6 +136,10 @@ class SmallCNN(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(self.norm(x))
+
+    def stages(self) -> list[nn.Module]:
+        """The four conv/BN/ReLU blocks in input-to-output order."""
+        return [nn.Sequential(*self.net[i : i + 3]) for i in range(0, 12, 3)]
 
 
 def efficientnet_lite0_state_dict() -> dict[str, torch.Tensor]:
@@ -167,6 +176,11 @@ class EfficientNetLite0Features(nn.Module):
     def logits(self, x: torch.Tensor) -> torch.Tensor:
         """ImageNet class logits (B, 1000) of the full network (for checking the weights)."""
         return self.net(self.norm(x))
+
+    def stages(self) -> list[nn.Module]:
+        """The network in input-to-output order: stem, the 7 block groups, head (conv_head + bn2)."""
+        n = self.net
+        return [nn.ModuleList([n.conv_stem, n.bn1]), *n.blocks, nn.ModuleList([n.conv_head, n.bn2])]
 
 
 def map_state_dict_by_order(

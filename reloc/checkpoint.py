@@ -55,12 +55,17 @@ def stores_backbone(config: ModelConfig) -> bool:
     return not config.freeze_backbone
 
 
+def _is_backbone_key(key: str) -> bool:
+    """A backbone tensor, the model's own or a shared one inside a sub-model (``members.0.backbone.*``)."""
+    return key.startswith("backbone.") or ".backbone." in key
+
+
 def save_checkpoint(model: nn.Module, path: str | Path, meta: dict | None = None) -> Path:
     """Write ``model`` (a registered kind) to ``path`` atomically. -> ``path``."""
     path = Path(path)
     config: ModelConfig = model.config
     stored = stores_backbone(config)
-    state = {k: v.detach().cpu() for k, v in model.state_dict().items() if stored or not k.startswith("backbone.")}
+    state = {k: v.detach().cpu() for k, v in model.state_dict().items() if stored or not _is_backbone_key(k)}
     blob = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -156,7 +161,7 @@ def model_from_blob(path: str | Path, blob: dict, map_location: str | torch.devi
         )
     missing, unexpected = model.load_state_dict(state, strict=False)
     if not blob.get("backbone_stored", True):
-        missing = [k for k in missing if not k.startswith("backbone.")]
+        missing = [k for k in missing if not _is_backbone_key(k)]
     if missing or unexpected:
         raise CheckpointError(
             f"{path}: weights do not match the {blob['kind']} architecture "

@@ -112,6 +112,9 @@ class ModelConfig:
     backbone: key of ``reloc.backbones.BACKBONES`` ("resnet18", "small_cnn").
     pretrained: ImageNet weights through torchvision's weights API (needs network once).
     freeze_backbone: [ours; paper silent] True = fixed feature extractor (eval mode), False = fine-tune.
+    trainable_backbone_stages: with ``freeze_backbone=False``, fine-tune only the last this many stages of
+        the backbone (``backbone.stages()``: stem, the block groups, head), the rest frozen in eval mode
+        [ours; 0 = the whole backbone, CPU-scale fine-tuning uses 1-2].
     backbone_seed: seed of the random initialisation when not pretrained; a frozen random backbone
         is rebuilt from this seed and is not stored in checkpoints.
     image_size: side of the square crop fed to the backbone (paper: 244).
@@ -146,6 +149,7 @@ class ModelConfig:
     backbone: str = "resnet18"
     pretrained: bool = False
     freeze_backbone: bool = False
+    trainable_backbone_stages: int = 0
     backbone_seed: int = 0
     image_size: int = 244
     resize_shorter: int = 256
@@ -177,6 +181,10 @@ class ModelConfig:
 
         if self.backbone not in BACKBONES:
             raise ValueError(f"unknown backbone {self.backbone!r}; choose one of {sorted(BACKBONES)}")
+        if self.trainable_backbone_stages < 0:
+            raise ValueError(f"trainable_backbone_stages must be >= 0, got {self.trainable_backbone_stages}")
+        if self.trainable_backbone_stages and self.freeze_backbone:
+            raise ValueError("trainable_backbone_stages needs freeze_backbone=False (it fine-tunes the last stages)")
         if self.latent_dim < 1:
             raise ValueError(f"latent_dim must be >= 1, got {self.latent_dim}")
         if self.num_layers < 1 or not (1 <= self.skip_layer <= self.num_layers):

@@ -51,8 +51,8 @@ class CVAE(PoseModel):
 
     kind = "cvae"
 
-    def __init__(self, config: ModelConfig | None = None) -> None:
-        super().__init__(config)
+    def __init__(self, config: ModelConfig | None = None, *, backbone: nn.Module | None = None) -> None:
+        super().__init__(config, backbone=backbone)
         config = self.config
         feat_dim = self.feature_dim
         D, C = config.latent_dim, config.latent_components

@@ -92,17 +92,29 @@ class PoseModel(nn.Module):
     kind: ClassVar[str] = ""
     accepts_raw_features: ClassVar[bool] = True  # False: training needs images (RVL drops input pixels)
 
-    def __init__(self, config: ModelConfig | None = None) -> None:
+    def __init__(self, config: ModelConfig | None = None, *, backbone: nn.Module | None = None) -> None:
+        """``backbone``: share an existing (frozen) backbone module instead of building one (ensembles)."""
         super().__init__()
         self.config = config = config or ModelConfig()
         self.init_kwargs: dict[str, Any] = {}
-        self.backbone = build_backbone(config.backbone, pretrained=config.pretrained, seed=config.backbone_seed)
+        if backbone is not None and not config.freeze_backbone:
+            raise ValueError("only a frozen backbone can be shared between models")
+        self.backbone = backbone or build_backbone(config.backbone, pretrained=config.pretrained, seed=config.backbone_seed)
         self.backbone.to(memory_format=torch.channels_last)  # ~15 % faster convolutions on CPU
         self.feature_dim = feat_dim = self.backbone.feature_dim
         if config.freeze_backbone:
             for p in self.backbone.parameters():
                 p.requires_grad_(False)
             self.backbone.eval()
+        elif config.trainable_backbone_stages:
+            stages = self.backbone.stages()
+            k = config.trainable_backbone_stages
+            if k > len(stages):
+                raise ValueError(f"trainable_backbone_stages={k}, but {config.backbone} has {len(stages)} stages")
+            self._frozen_stages = list(stages[: len(stages) - k])  # a plain list: the modules live in the backbone
+            for stage in self._frozen_stages:
+                for p in stage.parameters():
+                    p.requires_grad_(False)
         self.register_buffer("feature_mean", torch.zeros(feat_dim))
         self.register_buffer("feature_std", torch.ones(feat_dim))
         self.normalizer = TranslationNormalizer()
@@ -118,6 +130,9 @@ class PoseModel(nn.Module):
         super().train(mode)
         if self.config.freeze_backbone:
             self.backbone.eval()  # a frozen backbone keeps its BatchNorm statistics
+        elif self.config.trainable_backbone_stages:
+            for stage in self._frozen_stages:
+                stage.eval()  # so do its frozen stages
         return self
 
     def save(self, path: str | Path, meta: dict | None = None) -> Path:

@@ -26,13 +26,19 @@ from tqdm.auto import tqdm
 
 from reloc.benchmark.cell import run_cell
 from reloc.benchmark.config import BenchmarkConfig
-from reloc.benchmark.tables import mean_std
+from reloc.benchmark.tables import axis_kinds, distinguishable_auroc, mean_std
 from reloc.io import atomic_write_json, atomic_write_text, check_output_dir
 from reloc.runtime import set_threads
 
 __all__ = ["Variant", "VARIANTS", "GROUPS", "AblationConfig", "select_variants", "variant_config", "main"]
 
 logger = logging.getLogger(__name__)
+
+
+PRETRAINED: dict[str, Any] = {"backbone": "efficientnet_lite0", "pretrained": True}
+"""The ImageNet EfficientNet-Lite0 backbone (its weights come from an installed package: offline)."""
+PRETRAINED_MAIN: dict[str, Any] = {**PRETRAINED, "image_size": 128}
+"""The pretrained variants' image size, chosen from the size variants (see docs/benchmark.md, "Ablation")."""
 
 
 @dataclass(frozen=True)
@@ -74,12 +80,23 @@ VARIANTS: dict[str, Variant] = {
         ),
         Variant("fine-tuned backbone", model={"freeze_backbone": False}, train={"cache_features": False}),
         Variant("median over samples (robust score)", method={"aggregate": "median"}),
+        # the paper's regime: ImageNet-pretrained features (EfficientNet-Lite0, offline), CVAE and MC dropout
+        Variant("pretrained, 64 px", methods=("cvae", "bpn"), benchmark=PRETRAINED),
+        Variant("pretrained, 128 px", methods=("cvae", "bpn"), benchmark={**PRETRAINED, "image_size": 128}),
+        Variant("pretrained, 224 px", methods=("cvae", "bpn"), benchmark={**PRETRAINED, "image_size": 224}),
+        Variant("pretrained, free bits 0 (the paper's model)", train={"free_bits": 0.0}, benchmark=PRETRAINED_MAIN),
+        Variant("pretrained, free bits 2", benchmark=PRETRAINED_MAIN),
+        Variant("pretrained, fine-tuned last 2 stages", model={"freeze_backbone": False, "trainable_backbone_stages": 2},
+                train={"cache_features": False}, benchmark=PRETRAINED_MAIN),
+        Variant("pretrained, CVAE ensemble of 4 (decomposition)", methods=("cvae-ensemble",), benchmark=PRETRAINED_MAIN),
     )
 }
 
 GROUPS: dict[str, list[str]] = {
     "first": list(VARIANTS)[:10],
-    "second": [*list(VARIANTS)[10:], "cpu preset (free bits 2)"],
+    "second": [*list(VARIANTS)[10:17], "cpu preset (free bits 2)"],
+    "pretrained-size": ["pretrained, 64 px", "pretrained, 128 px", "pretrained, 224 px"],
+    "pretrained": list(VARIANTS)[20:],
     "all": list(VARIANTS),
 }
 
@@ -137,17 +154,21 @@ def variant_config(base: BenchmarkConfig, variant: Variant, out: Path) -> Benchm
     )
 
 
-def _row(name: str, cells: list[dict]) -> str:
-    m = [c["methods"]["cvae"] for c in cells]
-    t = [c["training"]["cvae"] for c in cells]
+def _row(name: str, cells: list[dict], method: str, threshold: float) -> str:
+    m = [c["methods"][method] for c in cells]
+    t = [c["training"].get(method.split("/")[0], {}) for c in cells]
+    kinds = axis_kinds(cells, threshold).get(cells[0]["family"], {})
+    signal = [a for a, k in kinds.items() if k == "signal"]
 
     def ax(a: str) -> str:
         return mean_std([x["axes"][a]["auroc_ood_far"] for x in m if a in x["axes"]])
 
     return (
-        f"| {name} | {mean_std([x['overall'].get('auroc_ood') for x in m])} | {ax('lateral')} | {ax('yaw')} | "
+        f"| {name} | {mean_std([distinguishable_auroc(c, method, signal) for c in cells])} | "
+        f"{mean_std([x['overall'].get('auroc_ood') for x in m])} | {ax('lateral')} | {ax('yaw')} | "
         f"{ax('light')} | {ax('unseen')} | {mean_std([x['overall'].get('spearman_translation') for x in m])} | "
-        f"{mean_std([x.get('mode_share') for x in m])} | {mean_std([x['median_translation_m'] for x in m])} | "
+        f"{mean_std([x.get('mode_share') for x in m])} | {mean_std([x.get('spearman_uncertainty_modes') for x in m])} | "
+        f"{mean_std([x['median_translation_m'] for x in m])} | "
         f"{mean_std([y.get('kl') for y in t])} | {mean_std([y.get('z_sensitivity_m') for y in t])} | "
         f"{sum(bool(y.get('collapsed')) for y in t)}/{len(t)} | {sum(x['n_uncertainty_over_1e3'] for x in m)} | "
         f"{np.mean([y.get('ms_per_iter', np.nan) for y in t]):.0f} |"
@@ -173,17 +194,22 @@ def main(cfg: AblationConfig) -> Path:
             cell = {k: val for k, val in run_cell(vcfg, v.family, seed).items() if not k.startswith("_")}
             atomic_write_json(path, cell)
         results.setdefault(v.name, []).append(cell)
-        logger.info("%s seed %d: AUROC pooled %s", v.name, seed, cell["methods"]["cvae"]["overall"].get("auroc_ood"))
+        first = next(iter(cell["methods"].values()))
+        logger.info("%s seed %d: AUROC pooled %s", v.name, seed, first["overall"].get("auroc_ood"))
     wall = time.perf_counter() - t0
     base = cfg.base
     lines = [
         f"seeds {list(cfg.seeds)}, {base.image_size} px, {base.train_frames} training frames, {base.iterations} "
         f"iterations (unless noted), CVAE N = M = {base.options_for('cvae')['n']}; wall time {wall / 60:.1f} min\n",
-        "| variant | AUROC pooled | AUROC lateral (far) | AUROC yaw (far) | AUROC light (far) | AUROC unseen (far) | "
-        "ρ(u, t-err) | mode share | t-err closest 10 % (m) | KL (nats) | z-sens (m) | collapsed | #u>1e3 | ms / it |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| variant | AUROC signal axes | AUROC all axes | AUROC lateral (far) | AUROC yaw (far) | AUROC light (far) | "
+        "AUROC unseen (far) | ρ(u, t-err) | mode share | ρ(u, modes) test | t-err closest 10 % (m) | KL (nats) | "
+        "z-sens (m) | collapsed | #u>1e3 | ms / it |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    lines += [_row(name, cells) for name, cells in results.items()]
+    for name, cells in results.items():
+        for method in cells[0]["methods"]:  # the variant's methods and their signals
+            label = name if method == "cvae" else f"{name} [{method}]"
+            lines.append(_row(label, cells, method, base.novelty_threshold))
     md = "\n".join(lines) + "\n"
     atomic_write_text(out / "ablation.md", md)
     atomic_write_json(

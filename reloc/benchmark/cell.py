@@ -25,6 +25,7 @@ from reloc.config import ModelConfig, TrainConfig, get_preset, replace_checked
 from reloc.evaluation.axes import IN_DISTRIBUTION, evaluate_axes, finite_uncertainty
 from reloc.evaluation.modes import mode_recovery
 from reloc.methods.base import CombinedMethod, EvalContext, Prediction, UncertaintyMethod, make_method
+from reloc.metrics import spearman
 from reloc.model import CVAE
 from reloc.registry import get_method
 from reloc.runtime import extract_features
@@ -39,7 +40,12 @@ __all__ = [
     "run_cell",
     "base_configs",
     "uses_shared_features",
+    "reported",
+    "SIGNAL_PREFIX",
 ]
+
+SIGNAL_PREFIX = "signal:"
+"""Prediction extras under this prefix are further uncertainty signals of a method, reported as ``name/term``."""
 
 logger = logging.getLogger(__name__)
 
@@ -179,13 +185,27 @@ def predict_methods(cfg: BenchmarkConfig, cell: Cell, fitted: dict[str, Uncertai
             combo: CombinedMethod = make_method(name, **cfg.options_for(name))  # type: ignore[assignment]
             combo.attach({c: fitted[c] for c in cls.components})
             preds[name] = combo.combine({c: preds[c] for c in cls.components}, context)
+    for name in cfg.methods:  # a method's extra signals (e.g. the ensemble's terms) are reported as name/term
+        for key, value in preds[name].extras.items():
+            if key.startswith(SIGNAL_PREFIX):
+                preds[f"{name}/{key[len(SIGNAL_PREFIX):]}"] = preds[name].with_uncertainty(value)
     return preds
 
 
+def reported(cfg: BenchmarkConfig, preds: dict[str, Prediction]) -> list[str]:
+    """The names a cell reports: the listed methods and their signals (``name/term``), in order."""
+    out = []
+    for name in cfg.methods:
+        out.append(name)
+        out += [k for k in preds if k.startswith(f"{name}/")]
+    return out
+
+
 def evaluate_method(cfg: BenchmarkConfig, cell: Cell, name: str, pred: Prediction) -> dict[str, Any]:
-    """Metrics of one method on the cell (evaluation stack + mode recovery)."""
+    """Metrics of one method (or ``method/signal``) on the cell (evaluation stack + mode recovery)."""
     frames = cell.sets.frames
-    use_samples = get_method(name).sampling or bool(get_method(name).components and pred.samples is not None)
+    cls = get_method(name.split("/")[0])
+    use_samples = cls.sampling or bool(cls.components and pred.samples is not None)
     est = pred.samples if (use_samples and pred.samples is not None) else pred.point
     res = evaluate_axes(
         est.double().numpy(),
@@ -209,6 +229,9 @@ def evaluate_method(cfg: BenchmarkConfig, cell: Cell, name: str, pred: Predictio
         res["mode_share"] = float(np.mean(shares))
         res["modes_covered"] = float(np.mean(covered))
         res["modes_total"] = float(np.mean(totals))
+        # what the score measures: rho(uncertainty, modes the samples cover) on in-distribution views
+        u_test = finite_uncertainty(pred.uncertainty)[0][test]
+        res["spearman_uncertainty_modes"] = spearman(u_test, np.asarray(covered)) if pred.samples is not None else None
     if "weights" in pred.extras:
         res["weights"] = pred.extras["weights"][0].tolist()
     return res
@@ -227,7 +250,7 @@ def run_cell(cfg: BenchmarkConfig, family: str, seed: int, *, return_fitted: boo
         "family": family,
         "seed": seed,
         "config_digest": cfg.cell_digest(),
-        "methods": {name: evaluate_method(cfg, cell, name, preds[name]) for name in cfg.methods},
+        "methods": {name: evaluate_method(cfg, cell, name, preds[name]) for name in reported(cfg, preds)},
         "training": training,
         "novelty_auroc": axis_novelty(cell.novelty, frames.labels),
         "timings": {"data_seconds": t_data},

@@ -73,7 +73,7 @@ def summarize(cells: list[dict], cfg: BenchmarkConfig) -> dict[str, Any]:
             continue
         signal = [a for a, k in kinds.get(family, {}).items() if k == "signal"]
         per_method: dict[str, Any] = {}
-        for method in cfg.methods:
+        for method in dict.fromkeys(m for c in fc for m in c["methods"]):  # methods and their signals, in order
             mr = [c["methods"][method] for c in fc if method in c["methods"]]
             if not mr:
                 continue
@@ -85,7 +85,7 @@ def summarize(cells: list[dict], cfg: BenchmarkConfig) -> dict[str, Any]:
                 "spearman_translation_all": _stats([m["overall"].get("spearman_translation") for m in mr]),
                 "n_uncertainty_over_1e3": int(sum(m["n_uncertainty_over_1e3"] for m in mr)),
             }
-            for key in ("mode_share", "modes_covered", "modes_total"):
+            for key in ("mode_share", "modes_covered", "modes_total", "spearman_uncertainty_modes"):
                 if key in mr[0]:
                     s[key] = _stats([m.get(key) for m in mr])
             signal_rho = [
@@ -109,7 +109,7 @@ def summarize(cells: list[dict], cfg: BenchmarkConfig) -> dict[str, Any]:
                 for axis in cfg.ood_families
                 if any(axis in m["axes"] for m in mr)
             }
-            train = [c["training"].get(method, {}) for c in fc]
+            train = [c["training"].get(method.split("/")[0], {}) for c in fc]
             if any("kl" in t for t in train):
                 s["kl"] = _stats([t.get("kl") for t in train])
                 s["collapsed"] = int(sum(bool(t.get("collapsed")) for t in train))
@@ -141,15 +141,16 @@ def format_tables(summary: dict[str, Any], cells: list[dict], cfg: BenchmarkConf
             + ", ".join(f"{a} {v}" for a, v in nov.items())
             + ".\n",
             "| method | AUROC signal axes | AUROC all axes | ρ(u, t-err) signal axes | median t-err test (m) | "
-            "median r-err test (°) | mode share | modes covered / total | KL (nats) | #u > 1e3 |",
-            "|---|---|---|---|---|---|---|---|---|---|",
+            "median r-err test (°) | mode share | modes covered / total | ρ(u, modes) test | KL (nats) | #u > 1e3 |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for method, s in per_method.items():
             modes = f"{_ms(s.get('modes_covered'))} / {_ms(s.get('modes_total'))}" if "modes_total" in s else "n/a"
             lines.append(
                 f"| {method} | {_ms(s['auroc_distinguishable'])} | {_ms(s['auroc_pooled'])} | "
                 f"{_ms(s['spearman_translation_signal_axes'])} | {_ms(s['median_translation_m'])} | "
-                f"{_ms(s['median_rotation_deg'])} | {_ms(s.get('mode_share'))} | {modes} | {_ms(s.get('kl'))} | "
+                f"{_ms(s['median_rotation_deg'])} | {_ms(s.get('mode_share'))} | {modes} | "
+                f"{_ms(s.get('spearman_uncertainty_modes'))} | {_ms(s.get('kl'))} | "
                 f"{s['n_uncertainty_over_1e3']} |"
             )
         lines += [

@@ -8,6 +8,7 @@
 | "hrapr"              | hrapr.py    | the regressor's prediction | -max cosine to training frames near the pose  |
 | "cvae+hrapr"         | combined.py | the CVAE's                 | standardised sum of the two                   |
 | "cvae+hrapr-learned" | combined.py | the CVAE's                 | leave-one-axis-out logistic combination       |
+| "cvae-ensemble"      | ensemble.py | medoid of the members' samples | epistemic part of total = aleatoric + epistemic |
 
 Every class registers itself in :data:`reloc.registry.METHODS` when its module is imported; this
 package imports the built-in ones. See :mod:`reloc.methods.base` for the interface.
@@ -20,6 +21,7 @@ from reloc.methods.bpn import BayesianPoseNet, BPNMethod
 from reloc.methods.rvl import RVLMethod, RVLRegressor
 from reloc.methods.hrapr import HRAPRMethod, HRAPRRegressor
 from reloc.methods.combined import LearnedCombination, StandardizedSum
+from reloc.methods.ensemble import CVAEEnsemble, CVAEEnsembleModel
 
 # isort: on
 from reloc.methods.base import CombinedMethod, EvalContext, Prediction, UncertaintyMethod, load_method, make_method
@@ -37,6 +39,8 @@ __all__ = [
     "HRAPRMethod",
     "StandardizedSum",
     "LearnedCombination",
+    "CVAEEnsemble",
+    "CVAEEnsembleModel",
     "BayesianPoseNet",
     "RVLRegressor",
     "HRAPRRegressor",
