@@ -324,10 +324,17 @@ class Preset:
 
 PRESETS: dict[str, Preset] = {
     "paper": Preset(
-        ModelConfig(),
+        ModelConfig(pretrained=True),
         TrainConfig(),
-        "every number of the paper: ResNet-18 (fine-tuned), 244 px crops, MLPs 5x512, K=100, "
-        "AdamW 1e-4 / 1e-2, batch 128, 30k iterations, KL weight 0 for 10k then ramp over 10k",
+        "every number of the paper: ImageNet ResNet-18 (fine-tuned; torchvision's weights: downloaded once or "
+        "placed in torch's hub cache), 244 px crops, MLPs 5x512, K=100, AdamW 1e-4 / 1e-2, batch 128, 30k "
+        "iterations, KL weight 0 for 10k then ramp over 10k",
+    ),
+    "paper-lite": Preset(
+        ModelConfig(backbone="efficientnet_lite0", pretrained=True),
+        TrainConfig(),
+        "the paper's recipe with the ImageNet EfficientNet-Lite0 backbone, whose weights are installed with "
+        "this package (offline) instead of ResNet-18's; everything else as 'paper'",
     ),
     "cpu": Preset(
         ModelConfig(freeze_backbone=True, image_size=128, resize_shorter=128, hidden_dim=256, encoder_hidden_dim=256),

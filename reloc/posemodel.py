@@ -242,6 +242,22 @@ class PoseModel(nn.Module):
         """-> (scalar loss to minimise, {name: scalar tensor} logged with the history)."""
         raise NotImplementedError
 
+    def forward(
+        self,
+        inputs: torch.Tensor,
+        world_from_cam: torch.Tensor,
+        generator: torch.Generator,
+        iteration: int,
+        cfg: TrainConfig,
+        *,
+        features: bool,
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """One training step's loss (what DistributedDataParallel wraps): ``inputs`` are normalised features
+        (``features=True``) or preprocessed images (B, 3, S, S) that go through the backbone first."""
+        if not features:
+            inputs = self.normalize_features(self.backbone(inputs.contiguous(memory_format=torch.channels_last)))
+        return self.training_loss(inputs, world_from_cam, generator, iteration, cfg)
+
     def training_diagnostics(
         self, features: torch.Tensor, world_from_cam: torch.Tensor, generator: torch.Generator
     ) -> dict[str, Any]:

@@ -4,7 +4,8 @@ Library code never picks a device: models live where their caller put them and d
 model (``tensor.to(model.device)``). Stages and CLIs call :func:`pick_device` once. Threads: on a
 shared CPU, torch's default intra-op pool collapses under contention (a soak ran at 1.2 steps/s with
 2 threads against 13.9 with 1), so entry points set the count deliberately with :func:`set_threads`
-(``CVAE_RELOC_THREADS`` overrides it) and worker processes use one thread.
+(``CVAE_RELOC_THREADS`` overrides it) and worker processes use one thread. Under ``torchrun``,
+:func:`distributed_session` joins the process group (DistributedDataParallel training, reloc.training).
 """
 
 from __future__ import annotations
@@ -14,12 +15,15 @@ import logging
 import os
 import re
 from collections.abc import Iterator
+from dataclasses import dataclass
 from typing import Any
 
 import torch
 from tqdm.auto import tqdm
 
 __all__ = [
+    "DistributedSession",
+    "distributed_session",
     "available_devices",
     "pick_device",
     "set_threads",
@@ -89,6 +93,54 @@ def num_threads(n: int) -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(previous)
+
+
+@dataclass(frozen=True)
+class DistributedSession:
+    """Where this process runs: ``rank`` of ``world`` processes (0 of 1 outside ``torchrun``) on ``device``."""
+
+    rank: int
+    world: int
+    device: torch.device
+
+    @property
+    def is_main(self) -> bool:
+        return self.rank == 0
+
+    def barrier(self) -> None:
+        if self.world > 1:
+            torch.distributed.barrier()
+
+
+@contextlib.contextmanager
+def distributed_session(device: str | torch.device | None = "auto") -> Iterator[DistributedSession]:
+    """Entry points: join the process group that ``torchrun`` describes (``WORLD_SIZE`` > 1 in the
+    environment; gloo on CPU, nccl on CUDA, device ``cuda:LOCAL_RANK``), else a single process on
+    :func:`pick_device`. Each process then uses ``cores / world`` intra-op threads unless
+    ``CVAE_RELOC_THREADS`` is set. The group is destroyed on exit."""
+    world = int(os.environ.get("WORLD_SIZE", "1") or 1)
+    if world <= 1 or (torch.distributed.is_available() and torch.distributed.is_initialized()):
+        dev = pick_device(device)
+        if torch.distributed.is_available() and torch.distributed.is_initialized():
+            yield DistributedSession(torch.distributed.get_rank(), torch.distributed.get_world_size(), dev)
+        else:
+            yield DistributedSession(0, 1, dev)
+        return
+    if not torch.distributed.is_available():
+        raise ValueError("WORLD_SIZE > 1 but this torch build has no torch.distributed")
+    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+    want_cuda = str(device) not in ("cpu",) and torch.cuda.is_available()
+    dev = torch.device(f"cuda:{local_rank}") if want_cuda else torch.device("cpu")
+    if dev.type == "cuda":
+        pick_device(str(dev))  # a clear error when the GPU does not exist
+        torch.cuda.set_device(dev)
+    torch.distributed.init_process_group(backend="nccl" if dev.type == "cuda" else "gloo")
+    if not os.environ.get(THREADS_ENV):
+        torch.set_num_threads(max(1, (os.cpu_count() or 1) // world))
+    try:
+        yield DistributedSession(torch.distributed.get_rank(), world, dev)
+    finally:
+        torch.distributed.destroy_process_group()
 
 
 @torch.no_grad()

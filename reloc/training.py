@@ -6,7 +6,9 @@
 The loop owns what all models share (METHOD.md §3): pose validation, the feature cache of a frozen
 backbone (or on-the-fly features with the §6 augmentation), the data statistics, the seeded
 generators, batch sampling, AdamW with decoupled weight decay and the lr schedule, gradient clipping,
-the non-finite-loss check, periodic diagnostics on a fixed subset, logging, timing. The model writes
+the non-finite-loss check, periodic diagnostics on a fixed subset, logging, timing, and data-parallel
+training under ``torchrun`` (DistributedDataParallel: every process draws the same global batch and takes
+its 1/world share, gradients are averaged, so the global batch is ``cfg.batch_size`` as configured). The model writes
 only what differs, through hooks (:class:`~reloc.posemodel.PoseModel`): its loss
 (``training_loss``: the negative ELBO for the CVAE, the Lie-algebra NLL for the regressors), its
 diagnostics, and for RVL the pixel dropout of its inputs.
@@ -98,8 +100,43 @@ def take_rows(images: Any, idx: torch.Tensor) -> Any:
     return images[idx.cpu().numpy()] if isinstance(images, np.ndarray) else images[idx.cpu()]
 
 
-def _float(v: Any) -> Any:
-    return float(v.detach()) if isinstance(v, torch.Tensor) else v
+@dataclass(frozen=True)
+class _Distributed:
+    """This process's place in a ``torch.distributed`` run (rank 0 of 1 without one)."""
+
+    rank: int = 0
+    world: int = 1
+
+    @classmethod
+    def current(cls) -> _Distributed:
+        if torch.distributed.is_available() and torch.distributed.is_initialized():
+            return cls(torch.distributed.get_rank(), torch.distributed.get_world_size())
+        return cls()
+
+    def wrap(self, model: PoseModel) -> torch.nn.Module:
+        if self.world == 1:
+            return model
+        ids = [model.device.index] if model.device.type == "cuda" else None
+        return torch.nn.parallel.DistributedDataParallel(model, device_ids=ids, broadcast_buffers=False)
+
+    def shard(self, idx: torch.Tensor) -> torch.Tensor:
+        """Rank r takes rows r, r + world, ... of the global batch (a distributed sampler over each batch)."""
+        if self.world == 1:
+            return idx
+        if len(idx) % self.world:
+            raise ValueError(f"batch_size {len(idx)} must be divisible by the {self.world} processes")
+        return idx[self.rank :: self.world]
+
+    def mean(self, value: Any) -> Any:
+        """A logged scalar: the mean over processes (the global batch's value)."""
+        if not isinstance(value, torch.Tensor):
+            return value
+        v = value.detach().float().reshape(())
+        if self.world > 1:
+            v = v.clone()
+            torch.distributed.all_reduce(v)
+            v /= self.world
+        return float(v)
 
 
 def train_model(
@@ -134,8 +171,8 @@ def train_model(
     if use_cache and not model.config.freeze_backbone:
         raise ValueError("cached features need a frozen backbone (ModelConfig.freeze_backbone=True)")
 
-    gen_cpu = torch.Generator().manual_seed(cfg.seed)
-    gen_dev = torch.Generator(device=device).manual_seed(cfg.seed + 1)
+    gen_cpu = torch.Generator().manual_seed(cfg.seed)  # the same batches on every process
+    gen_dev = torch.Generator(device=device).manual_seed(cfg.seed + 1 + 7919 * _Distributed.current().rank)
     t0 = time.perf_counter()
     bank = None  # (K, N, F) cached raw features: K copies (RVL: pixel-dropped) of every training image
     if use_cache:
@@ -161,30 +198,29 @@ def train_model(
         with torch.no_grad():
             return model.features(take_rows(images, diag_idx))
 
-    def batch_features(idx: torch.Tensor) -> torch.Tensor:
+    def batch_inputs(idx: torch.Tensor) -> tuple[torch.Tensor, bool]:
+        """The batch's normalised cached features (True), or its preprocessed, augmented images (False)."""
         if feats_all is not None:
             if feats_all.shape[0] == 1:
-                return feats_all[0][idx.to(device)]
+                return feats_all[0][idx.to(device)], True
             k = torch.randint(feats_all.shape[0], (len(idx),), generator=gen_cpu)  # one cached copy per pair
-            return feats_all[k.to(device), idx.to(device)]
+            return feats_all[k.to(device), idx.to(device)], True
         batch = take_rows(images, idx)
         c = model.config
-        x = (
-            augment_batch(batch, c.image_size, c.resize_shorter, device, gen_cpu)
-            if cfg.augment
-            else model.preprocess(batch)
-        )
-        x = model.training_input(x, gen_dev).contiguous(memory_format=torch.channels_last)
-        return model.normalize_features(model.backbone(x))
+        x = augment_batch(batch, c.image_size, c.resize_shorter, device, gen_cpu) if cfg.augment else model.preprocess(batch)
+        return model.training_input(x, gen_dev), False
 
+    dist = _Distributed.current()
+    step = dist.wrap(model)  # the model itself, or DistributedDataParallel(model) under torchrun
     params, opt, sched = make_optimizer(model, cfg)
     model.train()
     result = TrainResult(feature_seconds=feature_seconds)
     t_train = time.perf_counter()
-    bar = tqdm(range(cfg.iterations), desc=f"train {model.kind}", disable=not progress, leave=False)
+    bar = tqdm(range(cfg.iterations), desc=f"train {model.kind}", disable=not progress or dist.rank > 0, leave=False)
     for it in bar:
-        idx = torch.randint(N, (cfg.batch_size,), generator=gen_cpu)
-        loss, terms = model.training_loss(batch_features(idx), poses[idx.to(device)], gen_dev, it, cfg)
+        idx = dist.shard(torch.randint(N, (cfg.batch_size,), generator=gen_cpu))  # this process's share of the batch
+        inputs, are_features = batch_inputs(idx)
+        loss, terms = step(inputs, poses[idx.to(device)], gen_dev, it, cfg, features=are_features)
         optimizer_step(loss, params, opt, sched, cfg, it)
         if (it + 1) % cfg.log_every == 0 or it + 1 == cfg.iterations:
             model.eval()
@@ -193,8 +229,8 @@ def train_model(
                     diag_features(), poses[diag_idx], torch.Generator(device=device).manual_seed(cfg.seed + 3)
                 )
             model.train()
-            rec = {"iteration": it + 1, "loss": _float(loss), "lr": sched.get_last_lr()[0]}
-            rec.update({k: _float(v) for k, v in terms.items()})
+            rec = {"iteration": it + 1, "loss": dist.mean(loss), "lr": sched.get_last_lr()[0]}
+            rec.update({k: dist.mean(v) for k, v in terms.items()})
             rec.update(diag)
             result.history.append(rec)
             shown = {k: rec[k] for k in ("loss", "kl", "z_sensitivity_m", "train_median_translation_m") if k in rec}

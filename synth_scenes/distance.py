@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .geometry import rotation_angle_rad
+
 __all__ = ["distance_to_trajectory", "ANGLE_RADIUS_M"]
 
 ANGLE_RADIUS_M = 0.25
@@ -39,17 +41,17 @@ def distance_to_trajectory(
     if angle_radius_m < 0:
         raise ValueError(f"angle_radius_m must be >= 0, got {angle_radius_m}")
     mc = m[:, :3, 3]
-    mR = m[:, :3, :3].reshape(-1, 9)
+    mR = m[:, :3, :3]
     dist_m = np.empty(len(q))
     dist_deg = np.empty(len(q))
     for start in range(0, len(q), _CHUNK):
         qc = q[start : start + _CHUNK, :3, 3]
-        qR = q[start : start + _CHUNK, :3, :3].reshape(-1, 9)
+        qR = q[start : start + _CHUNK, :3, :3]
         d = np.sqrt(np.maximum(((qc[:, None, :] - mc[None, :, :]) ** 2).sum(-1), 0.0))  # (n, M)
         dmin = d.min(axis=1)
-        trace = qR @ mR.T  # trace(Rq^T Rm) for every pair
-        ang = np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))
-        ang = np.where(d <= dmin[:, None] + angle_radius_m, ang, np.inf)
+        qi, mi = np.nonzero(d <= dmin[:, None] + angle_radius_m)  # the mapped poses competing for the angle
+        ang = np.full(len(qc), np.inf)
+        np.minimum.at(ang, qi, rotation_angle_rad(qR[qi], mR[mi]))
         dist_m[start : start + len(qc)] = dmin
-        dist_deg[start : start + len(qc)] = np.rad2deg(ang.min(axis=1))
+        dist_deg[start : start + len(qc)] = np.rad2deg(ang)
     return dist_m, dist_deg

@@ -195,9 +195,14 @@ def rotation_from_quat_wxyz(q: np.ndarray) -> np.ndarray:
 
 
 def rotation_angle_rad(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
-    """Geodesic angle (radians) between rotations (..., 3, 3), broadcasting leading dims."""
-    tr = np.einsum("...ij,...ij->...", np.asarray(R_a, float), np.asarray(R_b, float))
-    return np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
+    """Geodesic angle (radians) between rotations (..., 3, 3), broadcasting leading dims.
+
+    ``atan2(|vee(M - M^T)| / 2, (tr M - 1) / 2)`` with M = R_a^T R_b: accurate near 0 and pi, where
+    ``arccos((tr M - 1) / 2)`` loses half its digits (the same formula as ``reloc.geometry.rotation_angle``)."""
+    M = np.swapaxes(np.asarray(R_a, float), -1, -2) @ np.asarray(R_b, float)
+    c = (np.trace(M, axis1=-2, axis2=-1) - 1.0) / 2.0
+    skew = np.stack([M[..., 2, 1] - M[..., 1, 2], M[..., 0, 2] - M[..., 2, 0], M[..., 1, 0] - M[..., 0, 1]], -1)
+    return np.arctan2(np.linalg.norm(skew, axis=-1) / 2.0, c)
 
 
 def rotate_about_vertical(world_from_cam: np.ndarray, angle: float, centre=(0.0, 0.0, 0.0)) -> np.ndarray:

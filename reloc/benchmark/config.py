@@ -64,9 +64,9 @@ class BenchmarkConfig:
     out: str = "outputs/benchmark"
     families: tuple[str, ...] = ("corridor", "corridor_landmarks", "room", "hall")
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
-    methods: tuple[str, ...] = ("cvae", "bpn", "rvl", "hrapr", "cvae+hrapr", "cvae+hrapr-learned")
+    methods: tuple[str, ...] = ("cvae", "bpn", "rvl", "hrapr", "cvae+hrapr", "cvae+hrapr-learned", "cvae-ensemble")
     ood_families: tuple[str, ...] = ("lateral", "yaw", "light", "unseen")
-    image_size: int = 64
+    image_size: int = 128
     train_frames: int = 500
     test_frames: int = 60
     ood_frames: int = 16
@@ -184,6 +184,8 @@ BENCHMARK_PRESETS: dict[str, dict[str, Any]] = {
         "out": "outputs/benchmark_quick",
         "families": ("corridor",),
         "seeds": (0,),
+        "image_size": 64,
+        "methods": ("cvae", "bpn", "rvl", "hrapr", "cvae+hrapr", "cvae+hrapr-learned"),
         "train_frames": 400,
         "test_frames": 40,
         "ood_frames": 10,

@@ -4,6 +4,7 @@
 Examples::
 
     reloc benchmark --quick
+    reloc benchmark --backbones random pretrained --out outputs/benchmark     # side by side (docs/benchmark.md)
     reloc benchmark --dataset 7scenes --root /data/7scenes --scenes chess fire --seeds 0 1 2 \\
         --methods cvae bpn rvl hrapr cvae+hrapr --model-preset cpu --max-train-frames 1000
 """
@@ -13,14 +14,15 @@ from __future__ import annotations
 import argparse
 
 from reloc.benchmark import BENCHMARK_PRESETS, BenchmarkConfig, main, real
+from reloc.benchmark.compare import BACKBONE_VARIANTS, compare_backbones
 from reloc.commands.evaluate import method_options
 from reloc.config import parse_key_values
 from reloc.datasets import dataset_kinds
 
 HELP = "the uncertainty benchmark (CVAE vs baselines on synthetic scenes or a real dataset, across seeds)"
 
-SYNTHETIC_ONLY = ("quick", "preset", "families", "free_bits", "no_numbing")
-REAL_ONLY = ("root", "scenes", "dataset_option", "model_preset", "image_size", "samples", "max_train_frames")
+SYNTHETIC_ONLY = ("quick", "preset", "families", "free_bits", "no_numbing", "backbones", "backbone", "pretrained")
+REAL_ONLY = ("root", "scenes", "dataset_option", "model_preset", "samples", "max_train_frames")
 REAL_ONLY += ("max_test_frames", "numbing_threshold")
 
 
@@ -37,6 +39,11 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-numbing", action="store_true", help="skip the numbing sweeps")
     p.add_argument("--no-resume", action="store_true", help="rerun cells that are already written")
     p.add_argument("--progress", action="store_true", help="progress bars")
+    p.add_argument("--image-size", type=int, help="render / model input size in px (synthetic default 64)")
+    p.add_argument("--backbone", help="frozen backbone of every method (default: the preset's)")
+    p.add_argument("--pretrained", action="store_true", help="ImageNet weights for --backbone")
+    p.add_argument("--backbones", nargs="+", choices=sorted(BACKBONE_VARIANTS), metavar="LABEL",
+                   help=f"run once per backbone and compare side by side ({', '.join(BACKBONE_VARIANTS)})")
     g = p.add_argument_group("real-data mode (instead of the synthetic families; docs/datasets.md)")
     g.add_argument("--dataset", choices=dataset_kinds(), metavar="KIND", help=", ".join(dataset_kinds()))
     g.add_argument("--root", metavar="R", help="dataset root folder")
@@ -45,7 +52,6 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     g.add_argument("--train-split", default="train", help="split to train on (default train)")
     g.add_argument("--test-split", default="test", help="split to evaluate on (default test)")
     g.add_argument("--model-preset", help="model/training preset: paper, cpu, tiny (default cpu)")
-    g.add_argument("--image-size", type=int, help="model input crop size (default: the preset's)")
     g.add_argument("--samples", type=int, help="pose samples per image (default 100)")
     g.add_argument("--max-train-frames", type=int, help="evenly spaced subset of the train split")
     g.add_argument("--max-test-frames", type=int, help="evenly spaced subset of the test split")
@@ -74,6 +80,12 @@ def config_from_args(args: argparse.Namespace) -> BenchmarkConfig:
         over["numbing"] = False
     if args.no_resume:
         over["resume"] = False
+    if args.image_size is not None:
+        over["image_size"] = args.image_size
+    if args.backbone is not None:
+        over["backbone"] = args.backbone
+    if args.pretrained:
+        over["pretrained"] = True
     over["progress"] = bool(args.progress)
     return base.replace(**over)
 
@@ -124,7 +136,15 @@ def run(args: argparse.Namespace) -> int:
     given = [f"--{k.replace('_', '-')}" for k in REAL_ONLY if getattr(args, k) not in (None, [], False)]
     if given:
         raise ValueError(f"{', '.join(given)}: only with --dataset KIND (the real-data benchmark)")
-    out = main(config_from_args(args))
+    cfg = config_from_args(args)
+    if args.backbones:
+        if args.backbone or args.pretrained:
+            raise ValueError("--backbones runs its own backbones: leave out --backbone/--pretrained")
+        out = compare_backbones(cfg, args.backbones)
+        print((out / "comparison.md").read_text(encoding="utf-8"))
+        print(out / "comparison.json")
+        return 0
+    out = main(cfg)
     print((out / "tables.md").read_text(encoding="utf-8"))
     print(out / "results.json")
     return 0

@@ -28,7 +28,7 @@ from reloc.datasets import DatasetSpec, open_dataset
 from reloc.io import atomic_write_json, check_output_file, to_jsonable
 from reloc.methods.base import make_method
 from reloc.registry import get_method
-from reloc.runtime import pick_device, set_threads
+from reloc.runtime import DistributedSession, distributed_session, set_threads
 from synth_scenes import load_dataset
 
 __all__ = ["TrainStageConfig", "main"]
@@ -78,8 +78,14 @@ def main(cfg: TrainStageConfig) -> Path:
     out = check_output_file(cfg.out, "checkpoint", suffix=".pt")
     history = out.with_suffix(".history.json")
     check_output_file(history, "training history")
-    set_threads()
-    device = pick_device(cfg.device)
+    with distributed_session(cfg.device) as session:
+        return _train(cfg, out, history, session)
+
+
+def _train(cfg: TrainStageConfig, out: Path, history: Path, session: DistributedSession) -> Path:
+    if session.world == 1:
+        set_threads()
+    device = session.device
     preset = get_preset(cfg.preset)
     model_cfg = replace_checked(preset.model, cfg.model_overrides, "--model")
     train_cfg = replace_checked(preset.train, cfg.train_overrides, "--train")
@@ -118,7 +124,11 @@ def main(cfg: TrainStageConfig) -> Path:
         "train_seconds": time.perf_counter() - t0,
         "collapsed": result.collapsed,
     }
-    method.save(out, meta=to_jsonable(meta))
-    atomic_write_json(history, result.to_dict())
-    logger.info("wrote %s and %s (%.1f ms/iter)", out, history, result.ms_per_iter)
+    if session.world > 1:
+        meta["distributed"] = {"processes": session.world, "backend": torch.distributed.get_backend()}
+    if session.is_main:  # one writer: rank 0, atomically
+        method.save(out, meta=to_jsonable(meta))
+        atomic_write_json(history, result.to_dict())
+        logger.info("wrote %s and %s (%.1f ms/iter)", out, history, result.ms_per_iter)
+    session.barrier()
     return out

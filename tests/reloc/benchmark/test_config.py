@@ -35,7 +35,7 @@ def test_presets_and_options():
     assert full.options_for("cvae")["aggregate"] == "mean"  # the registered default, not restated here
     # combinations train their components; the list keeps the configuration's order
     assert BenchmarkConfig(methods=("cvae+hrapr",)).fitted_methods() == ["cvae", "hrapr"]
-    assert full.fitted_methods() == ["cvae", "bpn", "rvl", "hrapr"]
+    assert full.fitted_methods() == ["cvae", "bpn", "rvl", "hrapr", "cvae-ensemble"]
 
 
 def test_cell_digest_tracks_what_defines_the_numbers():
