@@ -5,6 +5,12 @@ by a linear map, is added to the input of hidden layer ``skip_layer`` (1-based).
 linear. For the decoder, whose input is concat(image feature, z), the image part of the first layer
 and of the skip projection is affine in the feature alone: :meth:`precompute` evaluates it once
 per image and :meth:`forward_cached` reuses it for every z (the scoring hot path).
+
+Without autograd (sampling and scoring), :meth:`forward_cached` runs the rows in blocks of
+``ROW_BLOCK``: one block's activations (``ROW_BLOCK x hidden`` floats) stay in the L2 cache through
+every layer, so the bias, LeakyReLU and skip additions (memory-bound when the whole (B * S, hidden)
+tensor goes through RAM once per operation) run from cache and in place; only the GEMMs remain.
+Each row's arithmetic is the same as on the autograd path (same weights, same GEMM per row).
 """
 
 from __future__ import annotations
@@ -13,7 +19,11 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-__all__ = ["ResidualMLP"]
+__all__ = ["ResidualMLP", "ROW_BLOCK"]
+
+ROW_BLOCK = 512
+"""Rows per block of the no-grad :meth:`ResidualMLP.forward_cached` (512 x 256 floats = 512 KB per
+activation buffer: two buffers and the weights fit a 2 MB L2 cache)."""
 
 
 class ResidualMLP(nn.Module):
@@ -73,6 +83,13 @@ class ResidualMLP(nn.Module):
     def forward_cached(self, cache: tuple[torch.Tensor, torch.Tensor | None], z: torch.Tensor) -> torch.Tensor:
         """cache from :meth:`precompute` with leading shape (B, H); z: (B, S, Dz) -> (B, S, out_dim)."""
         a0, s0 = cache
+        if z.dim() != 3 or a0.dim() != 2 or z.shape[0] != a0.shape[0]:
+            raise ValueError(f"z must have shape (B, S, Dz) with B = {a0.shape[0]}, got {tuple(z.shape)}")
+        if torch.is_grad_enabled() and (z.requires_grad or a0.requires_grad or self.out.weight.requires_grad):
+            return self._forward_cached_autograd(a0, s0, z)
+        return self._forward_cached_blocked(a0, s0, z)
+
+    def _forward_cached_autograd(self, a0: torch.Tensor, s0: torch.Tensor | None, z: torch.Tensor) -> torch.Tensor:
         dz = z.shape[-1]
         h = a0[:, None, :] + F.linear(z, self.layers[0].weight[:, -dz:])
         skip = None
@@ -84,3 +101,38 @@ class ResidualMLP(nn.Module):
                 h = h + skip
             h = F.leaky_relu(layer(h), self.leaky_slope)
         return self.out(h)
+
+    @torch.no_grad()
+    def _forward_cached_blocked(self, a0: torch.Tensor, s0: torch.Tensor | None, z: torch.Tensor) -> torch.Tensor:
+        """The same function as :meth:`_forward_cached_autograd`, blocked over rows (see the module doc)."""
+        B, S, dz = z.shape
+        H = a0.shape[-1]
+        rows = z.reshape(B * S, dz)
+        image_of_row = torch.arange(B, device=z.device).repeat_interleave(S)
+        w0_z = self.layers[0].weight[:, -dz:].t()  # (Dz, H)
+        ws_z = self.skip.weight[:, -dz:].t() if s0 is not None else None
+        hidden = [(layer.weight.t(), layer.bias) for layer in self.layers[1:]]
+        out = torch.empty(B * S, self.out_dim, dtype=a0.dtype, device=a0.device)
+        block = min(ROW_BLOCK, B * S)
+        bufs = [torch.empty(block, H, dtype=a0.dtype, device=a0.device) for _ in range(2)]
+        skip_buf = torch.empty(block, H, dtype=a0.dtype, device=a0.device) if s0 is not None else None
+        for r0 in range(0, B * S, block):
+            r1 = min(r0 + block, B * S)
+            n = r1 - r0
+            zb, img = rows[r0:r1], image_of_row[r0:r1]
+            h = torch.index_select(a0, 0, img, out=bufs[0][:n])  # layer 1: image part (cached) + z part
+            h.addmm_(zb, w0_z)
+            F.leaky_relu_(h, self.leaky_slope)
+            skip = None
+            if s0 is not None:
+                skip = torch.index_select(s0, 0, img, out=skip_buf[:n])
+                skip.addmm_(zb, ws_z)
+            for i, (w_t, b) in enumerate(hidden, start=1):
+                if i == self.skip_layer - 1 and skip is not None:
+                    h.add_(skip)
+                nxt = bufs[i % 2][:n]
+                torch.addmm(b, h, w_t, out=nxt)
+                F.leaky_relu_(nxt, self.leaky_slope)
+                h = nxt
+            torch.addmm(self.out.bias, h, self.out.weight.t(), out=out[r0:r1])
+        return out.reshape(B, S, self.out_dim)
