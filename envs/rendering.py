@@ -1,8 +1,12 @@
 """``rgb_array`` frames of CVAEReloc: the camera view beside a top-down map (OpenCV drawing, fast).
 
-The map shows the scene outline (grey), the mapped trajectory (green), the true camera (white
-arrow) and the pose samples (dots with heading ticks) coloured cyan -> magenta by their
-log-likelihood rank (cyan = most likely).
+Layout of :func:`compose_frame` (``size`` = :data:`PANEL` = 256 by default): a (size, 2 size, 3) uint8
+image; columns [0, size) hold the camera view, nearest-neighbour scaled to size x size; columns
+[size, 2 size) the top-down map (world x to the right, world z down, isotropic scale) of the mapped
+region with a 2 m margin: the scene outline (grey), the mapped trajectory (green), the true camera
+(white arrow along its heading) and the pose samples (dots with heading ticks) coloured cyan (most
+likely) -> magenta (least likely) by the rank of their log-likelihood; two text lines at the bottom
+of the map give the uncertainty, the distance to the map and the point / closest-sample errors.
 """
 
 from __future__ import annotations
@@ -10,12 +14,32 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["compose_frame", "PANEL"]
+__all__ = [
+    "compose_frame",
+    "top_down_map",
+    "likelihood_colours",
+    "world_to_px",
+    "heading_xz",
+    "PANEL",
+    "OUTLINE_RGB",
+    "TRAJECTORY_RGB",
+    "CAMERA_RGB",
+    "BACKGROUND",
+]
 
 PANEL = 256
+BACKGROUND = 24
+OUTLINE_RGB = (110, 110, 110)
+TRAJECTORY_RGB = (60, 200, 60)
+CAMERA_RGB = (255, 255, 255)
+MOST_LIKELY_RGB = (0, 255, 255)  # cyan
+LEAST_LIKELY_RGB = (255, 0, 255)  # magenta
+_PAD = 12
 
 
-def _world_to_px(xz: np.ndarray, bounds, size: int, pad: int = 12) -> np.ndarray:
+def world_to_px(xz: np.ndarray, bounds, size: int, pad: int = _PAD) -> np.ndarray:
+    """World (x, z) (..., 2) -> pixel (u, v) (..., 2) of a size x size map framing ``bounds``
+    ((x0, x1), (z0, z1)) with ``pad`` pixels: isotropic, centred, x -> u (right), z -> v (down)."""
     (x0, x1), (z0, z1) = bounds
     scale = (size - 2 * pad) / max(x1 - x0, z1 - z0, 1e-6)
     cx, cz = 0.5 * (x0 + x1), 0.5 * (z0 + z1)
@@ -24,56 +48,63 @@ def _world_to_px(xz: np.ndarray, bounds, size: int, pad: int = 12) -> np.ndarray
     return np.stack([u, v], -1)
 
 
-def _heading_xz(world_from_cam: np.ndarray) -> np.ndarray:
+def heading_xz(world_from_cam: np.ndarray) -> np.ndarray:
+    """The viewing direction (camera -z) projected on the floor, (..., 4, 4) -> (..., 2) world (x, z)."""
     d = world_from_cam[..., :3, :3] @ np.array([0.0, 0.0, -1.0])
     return d[..., [0, 2]]
 
 
+def likelihood_colours(log_lik: np.ndarray) -> np.ndarray:
+    """RGB (N, 3) uint8 per sample by log-likelihood rank: cyan (most likely) -> magenta (least)."""
+    ll = np.asarray(log_lik, dtype=float)
+    rank = np.argsort(np.argsort(-ll, kind="stable"), kind="stable") / max(len(ll) - 1, 1)  # 0 = most likely
+    lo, hi = np.array(MOST_LIKELY_RGB, float), np.array(LEAST_LIKELY_RGB, float)
+    return np.round(lo + rank[:, None] * (hi - lo)).astype(np.uint8)
+
+
+def _pt(p: np.ndarray) -> tuple[int, int]:
+    return int(round(float(p[0]))), int(round(float(p[1])))
+
+
 def top_down_map(scene, last: dict, mapped: np.ndarray, size: int = PANEL) -> np.ndarray:
-    img = np.full((size, size, 3), 24, np.uint8)
-    # frame the mapped region (not the whole geometry, which may extend far beyond it), the camera
-    # and the samples, with a margin
-    T_true = last["info"]["world_from_cam"]
+    """(size, size, 3) uint8 map; ``last``: ``samples`` (N, 4, 4), ``log_lik`` (N,), ``info["world_from_cam"]``."""
+    img = np.full((size, size, 3), BACKGROUND, np.uint8)
+    # frame the mapped region (not the whole geometry, which may extend far beyond it) and the camera
+    T_true = np.asarray(last["info"]["world_from_cam"])
     pts_xz = np.concatenate([mapped[:, [0, 2], 3], T_true[None, [0, 2], 3]])
     (sx0, sx1), (sz0, sz1) = scene.bounds
     lo = np.maximum(pts_xz.min(0) - 2.0, [sx0 - 0.5, sz0 - 0.5])
     hi = np.minimum(pts_xz.max(0) + 2.0, [sx1 + 0.5, sz1 + 0.5])
     bounds = ((lo[0], hi[0]), (lo[1], hi[1]))
     for line in scene.top_down_outline():
-        pts = _world_to_px(np.asarray(line), bounds, size).round().astype(np.int32)
-        cv2.polylines(img, [pts], False, (110, 110, 110), 1, cv2.LINE_AA)
-    traj = _world_to_px(mapped[:, [0, 2], 3], bounds, size).round().astype(np.int32)
-    cv2.polylines(img, [traj], False, (60, 200, 60), 2, cv2.LINE_AA)
-    samples = last["samples"]
-    ll = np.asarray(last["log_lik"], dtype=float)
-    rank = np.argsort(np.argsort(-ll)) / max(len(ll) - 1, 1)  # 0 = most likely
-    pts = _world_to_px(samples[:, [0, 2], 3], bounds, size)
-    heads = _heading_xz(samples)
-    for p, h, r in zip(pts, heads, rank):
-        colour = (int(255 * r), int(255 * (1 - r)), 255)  # RGB: cyan (0,255,255) -> magenta (255,0,255)
-        c = tuple(int(v) for v in p.round())
-        cv2.circle(img, c, 3, colour, -1, cv2.LINE_AA)
-        tip = tuple(int(v) for v in (p + 7 * h / max(np.linalg.norm(h), 1e-6)).round())
-        cv2.line(img, c, tip, colour, 1, cv2.LINE_AA)
-    T = last["info"]["world_from_cam"]
-    p = _world_to_px(T[[0, 2], 3], bounds, size)
-    h = _heading_xz(T)
+        pts = world_to_px(np.asarray(line), bounds, size).round().astype(np.int32)
+        cv2.polylines(img, [pts], False, OUTLINE_RGB, 1, cv2.LINE_AA)
+    traj = world_to_px(mapped[:, [0, 2], 3], bounds, size).round().astype(np.int32)
+    cv2.polylines(img, [traj], False, TRAJECTORY_RGB, 2, cv2.LINE_AA)
+    samples = np.asarray(last["samples"])
+    colours = likelihood_colours(last["log_lik"])
+    pts = world_to_px(samples[:, [0, 2], 3], bounds, size)
+    heads = heading_xz(samples)
+    order = np.argsort(-np.asarray(last["log_lik"], dtype=float), kind="stable")[::-1]  # most likely drawn last
+    for k in order:
+        p, h, colour = pts[k], heads[k], tuple(int(c) for c in colours[k])
+        cv2.circle(img, _pt(p), 3, colour, -1, cv2.LINE_AA)
+        cv2.line(img, _pt(p), _pt(p + 7 * h / max(np.linalg.norm(h), 1e-6)), colour, 1, cv2.LINE_AA)
+    p = world_to_px(T_true[[0, 2], 3], bounds, size)
+    h = heading_xz(T_true)
     tip = p + 14 * h / max(np.linalg.norm(h), 1e-6)
-    cv2.arrowedLine(
-        img,
-        tuple(int(v) for v in p.round()),
-        tuple(int(v) for v in tip.round()),
-        (255, 255, 255),
-        2,
-        cv2.LINE_AA,
-        tipLength=0.4,
-    )
+    cv2.arrowedLine(img, _pt(p), _pt(tip), CAMERA_RGB, 2, cv2.LINE_AA, tipLength=0.4)
     return img
 
 
 def compose_frame(scene, last: dict, mapped: np.ndarray, size: int = PANEL) -> np.ndarray:
-    """(size, 2 size, 3) uint8: camera view | top-down map, with the uncertainty and errors written."""
-    view = cv2.resize(last["image"], (size, size), interpolation=cv2.INTER_NEAREST)
+    """(size, 2 size, 3) uint8: camera view | top-down map, with the uncertainty and errors written.
+
+    ``last``: ``image`` (H, W, 3) uint8, ``samples`` (N, 4, 4), ``log_lik`` (N,) and ``info`` (the
+    env's info: ``world_from_cam``, ``uncertainty``, ``distance_to_map_m`` / ``_deg``, ``t_err_m``,
+    ``r_err_deg``, ``closest_t_err_m``); ``mapped`` (M, 4, 4) the mapped trajectory.
+    """
+    view = cv2.resize(np.asarray(last["image"]), (size, size), interpolation=cv2.INTER_NEAREST)
     frame = np.concatenate([view, top_down_map(scene, last, mapped, size)], axis=1)
     info = last["info"]
     text = [
@@ -82,6 +113,6 @@ def compose_frame(scene, last: dict, mapped: np.ndarray, size: int = PANEL) -> n
     ]
     for i, t in enumerate(text):
         cv2.putText(
-            frame, t, (size + 6, size - 22 + 14 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (255, 255, 255), 1, cv2.LINE_AA
+            frame, t, (size + 6, size - 22 + 14 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.38, CAMERA_RGB, 1, cv2.LINE_AA
         )
     return frame

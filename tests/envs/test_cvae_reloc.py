@@ -1,37 +1,28 @@
 """The Gymnasium contract of CVAEReloc-v0 (tiny model for speed; the bundled one in test_off_map)."""
 
-import subprocess
-import sys
+import gc
+import math
 import warnings
+import weakref
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
 
 import envs  # noqa: F401  (registers CVAEReloc-v0)
 from envs.cvae_reloc import CVAERelocEnv
+from envs.rendering import PANEL
+from reloc.checkpoint import CheckpointError
 
 # Gymnasium's checker warns about these, by design of this env (documented allow-list):
 #  - none at present; keep the list explicit so that a new warning fails the test.
 ALLOWED_WARNINGS: tuple[str, ...] = ()
 
 
-def make(tiny_checkpoint, **kw):
-    return CVAERelocEnv(checkpoint=tiny_checkpoint, n_samples=8, m_samples=8, **kw)
-
-
-def test_gymnasium_check_env_passes_without_warnings(tiny_checkpoint):
-    from gymnasium.utils.env_checker import check_env
-
+def test_gymnasium_check_env_passes_without_warnings(tiny_kwargs):
     # the unwrapped env of gym.make, so that it has a spec (the checker re-creates it per render mode)
-    env = gym.make(
-        "CVAEReloc-v0",
-        checkpoint=str(tiny_checkpoint),
-        n_samples=8,
-        m_samples=8,
-        include_image=True,
-        render_mode="rgb_array",
-    ).unwrapped
+    env = gym.make("CVAEReloc-v0", include_image=True, render_mode="rgb_array", **tiny_kwargs).unwrapped
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env, skip_render_check=False)
@@ -42,52 +33,26 @@ def test_gymnasium_check_env_passes_without_warnings(tiny_checkpoint):
     env.close()  # idempotent
 
 
-def test_continuous_variant_passes_check_env(tiny_checkpoint):
-    from gymnasium.utils.env_checker import check_env
-
-    env = gym.make("CVAEReloc-v0", checkpoint=str(tiny_checkpoint), n_samples=8, m_samples=8, continuous=True).unwrapped
+def test_continuous_variant_passes_check_env(tiny_kwargs):
+    env = gym.make("CVAEReloc-v0", continuous=True, **tiny_kwargs).unwrapped
     check_env(env)
     assert env.action_space.shape == (4,)
+    env.close()
 
 
-def test_sb3_check_env_and_ppo_learns(tiny_checkpoint):
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.env_checker import check_env as sb3_check
-
-    env = gym.wrappers.TimeLimit(make(tiny_checkpoint), max_episode_steps=20)
-    # SB3 only *warns* that pose_samples is (N, 7) rather than flat; MultiInputPolicy flattens it.
-    sb3_check(env, warn=True)
-    model = PPO("MultiInputPolicy", env, n_steps=64, batch_size=32, n_epochs=2, seed=0, device="cpu", verbose=0)
-    model.learn(total_timesteps=192)
-    obs, _ = env.reset(seed=0)
-    action, _ = model.predict(obs, deterministic=True)
-    assert env.action_space.contains(action)
+def test_registration_is_versioned_deterministic_and_has_both_entry_points():
+    spec = gym.spec("CVAEReloc-v0")
+    assert spec.nondeterministic is False
+    assert spec.max_episode_steps == 100
+    assert spec.entry_point == "envs.cvae_reloc:CVAERelocEnv"
+    assert spec.vector_entry_point == "envs.vector:CVAERelocVectorEnv"
 
 
-def _rollout(env, seed, n=6):
-    obs, info = env.reset(seed=seed)
-    out = [obs["pose_samples"].copy(), obs["uncertainty"].copy(), info["world_from_cam"].copy()]
-    env.action_space.seed(seed)
-    for _ in range(n):
-        obs, r, term, trunc, info = env.step(env.action_space.sample())
-        out += [obs["pose_samples"].copy(), obs["uncertainty"].copy(), np.array([r])]
-        if term:
-            break
-    return out
-
-
-def test_same_seed_same_rollout_different_seed_differs(tiny_checkpoint):
-    a = _rollout(make(tiny_checkpoint), 3)
-    b = _rollout(make(tiny_checkpoint), 3)
-    c = _rollout(make(tiny_checkpoint), 4)
-    assert all(np.array_equal(x, y) for x, y in zip(a, b))
-    assert not all(x.shape == y.shape and np.array_equal(x, y) for x, y in zip(a, c))
-
-
-def test_info_carries_ground_truth_and_obs_does_not(tiny_checkpoint):
-    env = make(tiny_checkpoint)
+def test_info_carries_ground_truth_and_obs_does_not(make_env):
+    env = make_env()
     obs, info = env.reset(seed=0, options={"start": "mapped"})
     assert set(obs) == {"pose_samples", "uncertainty", "sample_spread"}
+    assert env.observation_space.contains(obs)
     for key in (
         "world_from_cam",
         "t_err_m",
@@ -96,15 +61,26 @@ def test_info_carries_ground_truth_and_obs_does_not(tiny_checkpoint):
         "closest_r_err_deg",
         "distance_to_map_m",
         "distance_to_map_deg",
+        "epistemic_score",
+        "uncertainty",
+        "light_scale",
+        "collision",
+        "success",
     ):
         assert key in info
     assert info["world_from_cam"].shape == (4, 4)
     assert info["closest_t_err_m"] <= info["t_err_m"] + 1e-9
+    assert info["closest_r_err_deg"] <= info["r_err_deg"] + 1e-9
     assert info["distance_to_map_m"] < 0.5
+    assert info["uncertainty"] == pytest.approx(-info["epistemic_score"], rel=1e-6)
+    assert obs["uncertainty"][0] == pytest.approx(info["uncertainty"], rel=1e-6)
+    q = obs["pose_samples"][:, 3:]
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-5)  # unit quaternions
+    assert np.all(q[:, 0] >= 0)
 
 
-def test_reset_options_place_the_camera(tiny_checkpoint):
-    env = make(tiny_checkpoint)
+def test_reset_options_place_the_camera(make_env):
+    env = make_env()
     T = np.eye(4)
     T[:3, 3] = (0.3, 1.4, -6.0)
     _, info = env.reset(seed=0, options={"world_from_cam": T})
@@ -115,18 +91,28 @@ def test_reset_options_place_the_camera(tiny_checkpoint):
     assert info["light_scale"] == pytest.approx(0.3)
     _, info = env.reset(seed=0, options={"start": "mapped", "light_scale": np.float32(0.5)})
     assert info["light_scale"] == pytest.approx(0.5)
-    with pytest.raises(ValueError, match="light_scale"):
-        env.reset(options={"light_scale": 0.0})
-    with pytest.raises(ValueError, match="unknown reset options"):
-        env.reset(options={"teleport": 1})
-    bad = T.copy()
-    bad[0, 3] = 100.0
-    with pytest.raises(ValueError, match="outside the free space"):
-        env.reset(options={"world_from_cam": bad})
+    _, info = env.reset(seed=0, options={"ood_family": "unseen", "level": 2.0})
+    assert info["distance_to_map_m"] > 1.0
+    _, info = env.reset(seed=0, options={"start": "random"})
+    assert env.scene.free_space_contains(info["world_from_cam"][:3, 3])
 
 
-def test_camera_never_leaves_free_space(tiny_checkpoint):
-    env = make(tiny_checkpoint)
+def test_default_start_draws_offset_families_of_synth_scenes(make_env):
+    """The default OOD start uses synth_scenes' OOD families of kind offset, at non-zero levels."""
+    from envs.starts import DEFAULT_START_FAMILIES
+    from synth_scenes import OOD_FAMILIES
+
+    assert DEFAULT_START_FAMILIES == tuple(n for n, f in OOD_FAMILIES.items() if f.kind == "offset")
+    env = make_env()
+    far = 0
+    for seed in range(12):
+        _, info = env.reset(seed=seed)
+        far += info["distance_to_map_m"] > 0.15 or info["distance_to_map_deg"] > 4
+    assert far >= 9  # every default level is off the map; jitter may bring a few close
+
+
+def test_camera_never_leaves_free_space(make_env):
+    env = make_env()
     env.reset(seed=0, options={"start": "mapped"})
     collisions = 0
     for action in [3] * 30 + [0] * 10 + [2] * 30:  # strafe into a wall, keep pushing
@@ -136,25 +122,49 @@ def test_camera_never_leaves_free_space(tiny_checkpoint):
     assert collisions > 0
 
 
-@pytest.mark.parametrize("action", [8, -1, 2.5, np.nan, "left", None, True])
-def test_bad_discrete_actions_raise(tiny_checkpoint, action):
-    env = make(tiny_checkpoint)
-    env.reset(seed=0)
-    with pytest.raises(ValueError, match="action"):
-        env.step(action)
+def test_actions_move_the_camera_as_documented(make_env):
+    env = make_env(move_step=0.25, turn_step_deg=15.0, pitch_step_deg=10.0)
+    _, info = env.reset(seed=0, options={"world_from_cam": np.array(_pose((0.0, 1.5, -6.0)))})
+    T0 = info["world_from_cam"]
+    _, _, _, _, info = env.step(0)  # forward: along the view direction -z (yaw 0)
+    np.testing.assert_allclose(info["world_from_cam"][:3, 3] - T0[:3, 3], [0, 0, -0.25], atol=1e-9)
+    _, _, _, _, info = env.step(4)  # turn left: +15 deg yaw, no translation
+    forward = info["world_from_cam"][:3, :3] @ np.array([0.0, 0.0, -1.0])
+    assert math.degrees(math.atan2(-forward[0], -forward[2])) == pytest.approx(15.0, abs=1e-6)
+    _, _, _, _, info = env.step(6)  # look up: +10 deg pitch
+    forward = info["world_from_cam"][:3, :3] @ np.array([0.0, 0.0, -1.0])
+    assert math.degrees(math.asin(forward[1])) == pytest.approx(10.0, abs=1e-6)
 
 
-@pytest.mark.parametrize("action", [np.array([2.0, 0, 0, 0]), np.array([np.nan, 0, 0, 0]), np.zeros(3)])
-def test_bad_continuous_actions_raise(tiny_checkpoint, action):
-    env = make(tiny_checkpoint, continuous=True)
-    env.reset(seed=0)
-    with pytest.raises(ValueError, match="action"):
-        env.step(action)
+def _pose(position):
+    T = np.eye(4)
+    T[:3, 3] = position
+    return T
+
+
+def test_rewards_follow_the_named_function(make_env):
+    """confident_correct: gain * clip(U_prev - U) - cost (+ bonus on success); uncertainty: no bonus."""
+    for reward in ("confident_correct", "uncertainty", "error"):
+        env = make_env(reward=reward, uncertainty_gain=0.3, step_cost=0.05, success_bonus=2.0)
+        _, info = env.reset(seed=1, options={"start": "mapped"})
+        u_prev = info["uncertainty"]
+        for a in (0, 1, 4, 5):
+            _, r, term, trunc, info = env.step(a)
+            u = info["uncertainty"]
+            if reward == "error":
+                want = -info["t_err_m"] - 0.05 + 2.0 * info["success"]
+            else:
+                want = 0.3 * float(np.clip(u_prev - u, -10, 10)) - 0.05
+                want += 2.0 * info["success"] if reward == "confident_correct" else 0.0
+            assert r == pytest.approx(want, abs=1e-9)
+            assert term == (info["success"] and reward != "uncertainty")
+            assert trunc is False
+            u_prev = u
+            if term:
+                break
 
 
 def test_bad_checkpoint_fails_at_construction(tmp_path):
-    from reloc.checkpoint import CheckpointError
-
     bad = tmp_path / "corrupt.pt"
     bad.write_bytes(b"not a checkpoint at all")
     with pytest.raises(CheckpointError, match="corrupt.pt"):
@@ -163,95 +173,85 @@ def test_bad_checkpoint_fails_at_construction(tmp_path):
         CVAERelocEnv(checkpoint=tmp_path / "missing.pt")
 
 
-def test_render_rgb_array(tiny_checkpoint):
-    env = make(tiny_checkpoint, render_mode="rgb_array")
-    env.reset(seed=0)
+class _Evil:
+    """Unpickling this would run code (create a file): a checkpoint holding it must be refused unrun."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+def test_checkpoint_with_pickled_code_is_refused_without_running_it(tmp_path):
+    import torch
+
+    marker = tmp_path / "code_ran"
+    path = tmp_path / "evil.pt"
+    torch.save({"format": "cvae-reloc-checkpoint", "format_version": 1, "payload": _Evil(marker)}, path)
+    with pytest.raises(CheckpointError, match="evil.pt"):
+        CVAERelocEnv(checkpoint=path)
+    assert not marker.exists()
+
+
+def test_render_rgb_array_layout(make_env):
+    env = make_env(render_mode="rgb_array", include_image=True)
+    obs, _ = env.reset(seed=0)
     frame = env.render()
-    assert frame.dtype == np.uint8 and frame.shape == (256, 512, 3)
-    assert frame[:, 256:].std() > 5  # the map is drawn
+    assert frame.dtype == np.uint8 and frame.shape == (PANEL, 2 * PANEL, 3)
+    assert frame[:, PANEL:].std() > 5  # the map is drawn
+    # the left panel is the camera view, nearest-neighbour scaled
+    scale = PANEL // obs["image"].shape[0]
+    np.testing.assert_array_equal(frame[::scale, :PANEL:scale], obs["image"])
 
 
-def test_registered_and_makeable_from_fresh_interpreter(tiny_checkpoint):
+def test_registered_and_makeable_from_fresh_interpreter(tiny_checkpoint, run_py):
     code = (
-        "import gymnasium as gym, sys; "
+        "import gymnasium as gym; "
         f"env = gym.make('envs:CVAEReloc-v0', checkpoint=r'{tiny_checkpoint}', n_samples=4, m_samples=4); "
         "obs, info = env.reset(seed=0); "
         "assert env.spec.max_episode_steps == 100; print('ok')"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    out = run_py(code)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "ok" in out.stdout
 
 
-def test_async_vector_env_with_two_workers(tiny_checkpoint):
-    """make_vec(async) in a fresh interpreter (default 'fork' context) and with 'spawn'.
-
-    A fresh process is needed: this test process already holds a GL context, and GL contexts do
-    not survive fork() (synth_scenes then raises a clear error instead of hanging)."""
-    code = f"""
-import gymnasium as gym, numpy as np
-import envs
-for kw in ({{}}, {{"context": "spawn"}}):
-    v = gym.make_vec("CVAEReloc-v0", num_envs=2, vectorization_mode="async", vector_kwargs=kw,
-                     checkpoint=r"{tiny_checkpoint}", n_samples=4, m_samples=4)
-    obs, info = v.reset(seed=[0, 1])
-    assert obs["pose_samples"].shape == (2, 4, 7), obs["pose_samples"].shape
-    obs, r, term, trunc, info = v.step(np.array([0, 4]))
-    assert r.shape == (2,)
-    v.close()
-print("ok")
-"""
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-3000:]
-    assert "ok" in out.stdout
+def test_importing_envs_changes_no_global_state(run_py):
+    """Registration only: no torch import, no thread setting, no fork hooks."""
+    code = (
+        "import sys, os, torch; n = torch.get_num_threads(); import envs; "
+        "assert torch.get_num_threads() == n; "
+        "pid = os.fork()\n"
+        "if pid == 0:\n"
+        "    os._exit(0 if torch.get_num_threads() == n else 3)\n"
+        "_, status = os.waitpid(pid, 0); assert os.waitstatus_to_exitcode(status) == 0, status\n"
+        "print('ok')"
+    )
+    out = run_py(code, env_vars={"OMP_NUM_THREADS": "2"})
+    assert out.returncode == 0, out.stderr[-2000:]
+    out = run_py("import sys, envs; print('torch' in sys.modules)")
+    assert out.stdout.strip() == "False", out.stderr[-2000:]
 
 
-def test_temporal_filtering_is_an_ema_of_the_uncertainty(tiny_checkpoint):
-    env = make(tiny_checkpoint, uncertainty_ema=0.5)
-    assert "uncertainty_smoothed" in env.observation_space.spaces
-    obs, info = env.reset(seed=0)
-    assert obs["uncertainty_smoothed"][0] == pytest.approx(obs["uncertainty"][0])
-    s = info["uncertainty"]
-    for a in (0, 4, 1):
-        obs, _, term, _, info = env.step(a)
-        s = 0.5 * s + 0.5 * info["uncertainty"]
-        assert obs["uncertainty_smoothed"][0] == pytest.approx(s, rel=1e-5)
-        assert env.observation_space.contains(obs)
-    with pytest.raises(ValueError, match="uncertainty_ema"):
-        make(tiny_checkpoint, uncertainty_ema=1.0)
+def test_no_leaks_over_many_make_reset_step_close_cycles(tiny_kwargs):
+    """Closed envs are freed (no reference cycles keep them alive) and memory stays flat."""
 
+    def rss_mb() -> float:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * 4096 / 2**20
 
-def test_sequence_uncertainty_scores_the_samples_carried_through_the_window(tiny_checkpoint):
-    import torch
-
-    env = CVAERelocEnv(checkpoint=tiny_checkpoint, n_samples=8, m_samples=512, uncertainty_window=3)
-    assert "uncertainty_sequence" in env.observation_space.spaces
-    obs, info = env.reset(seed=0, options={"start": "mapped"})
-    # one frame: the window holds only this frame, so it is the plain score
-    assert info["uncertainty_sequence"] == pytest.approx(info["uncertainty"], abs=1e-4)
-    frames = [(env._last["samples"], info["world_from_cam"], env.model.features(env._last["image"][None]))]
-    for a in (0, 4, 2):
-        obs, _, _, _, info = env.step(a)
-        assert env.observation_space.contains(obs)
-        frames.append((env._last["samples"], info["world_from_cam"], env.model.features(env._last["image"][None])))
-    assert len(env._history) == 2  # window 3 = this frame + the 2 before
-    # recompute the last value by hand: carry the samples to the two earlier frames and score them there
-    samples, T, _ = frames[-1]
-    ll_now = env._last["log_lik"]
-    g_terms = []
-    for _s_tau, T_tau, f_tau in frames[-3:-1]:
-        carried = torch.as_tensor(samples).float() @ torch.as_tensor(np.linalg.inv(T) @ T_tau).float()
-        g_terms.append(
-            env.model.log_likelihood(carried[None], m=512, features=f_tau, generator=torch.Generator().manual_seed(0))[
-                0
-            ]
-            .double()
-            .mean()
-        )
-    by_hand = -(float(np.mean(ll_now)) + sum(float(t) for t in g_terms)) / 3
-    assert info["uncertainty_sequence"] == pytest.approx(by_hand, abs=0.05)
-    obs, info = env.reset(seed=1)
-    assert len(env._history) == 1 and info["uncertainty_sequence"] == pytest.approx(info["uncertainty"], abs=1e-4)
-    for bad in (1, -2, 2.5, True):
-        with pytest.raises(ValueError, match="uncertainty_window"):
-            make(tiny_checkpoint, uncertainty_window=bad)
+    refs, sizes = [], []
+    for cycle in range(24):
+        env = gym.make("CVAEReloc-v0", **tiny_kwargs)
+        env.reset(seed=cycle)
+        for a in range(4):
+            env.step(a)
+        env.close()
+        refs.append(weakref.ref(env.unwrapped))
+        del env
+        gc.collect()
+        sizes.append(rss_mb())
+    assert sum(r() is not None for r in refs) == 0
+    growth = sizes[-1] - sizes[7]  # after warm-up (allocator pools, GL buffers)
+    assert growth < 40, (sizes[7], sizes[-1])

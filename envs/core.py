@@ -1,0 +1,230 @@
+"""The batch-first core of ``CVAEReloc-v0``: K cameras in one scene, one renderer, one model.
+
+Both the single env (K = 1) and the batched vector env run this code, so their numbers agree by
+construction. A step of k cameras renders the k views in one call, runs the backbone once on the
+(k, 3, H, W) batch and the CVAE's sampling and scoring once on the k images; every camera draws
+from its own torch generator (a list of generators into the CVAE, see :mod:`reloc.rng`), seeded
+from that camera's ``np_random`` at each reset, so camera i of a vector env equals a single env
+seeded the same way (up to the rounding of batched kernels).
+
+State per camera: centre (3,), yaw / pitch / roll (rad), light scale, the previous uncertainty
+(for the rewards) and the last frame (for ``render()``).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from synth_scenes import distance_to_trajectory, get_renderer, make_scene, pose_from_xyz_yaw_pitch
+
+from .actions import CameraSteps, action_space, apply_motion
+from .config import EnvConfig
+from .observation import observation_space, summarize, uncertainty_from_score
+from .rendering import compose_frame
+from .rewards import RewardParams, StepOutcome, get_reward
+from .setup import configure_threads, load_setup
+from .starts import Start, StartSpec, draw_start
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["RelocCore", "PHASES"]
+
+PHASES = ("render", "backbone", "scoring")
+"""The parts of a step that :attr:`RelocCore.timings` accumulates (seconds) when it is not None; the rest
+of a step's wall time (actions, motion, pose errors, distances, Python) is whatever they leave."""
+
+
+class RelocCore:
+    """State and step logic of ``num_envs`` cameras (see the module docstring)."""
+
+    def __init__(self, cfg: EnvConfig, num_envs: int) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self.threads = configure_threads(cfg.torch_threads)  # first: before any torch work in a worker
+        self.cfg = cfg
+        self.num_envs = K = int(num_envs)
+        self.setup = setup = load_setup(cfg)
+        self.model = setup.model
+        self.scene = make_scene(
+            setup.scene_family, seed=setup.scene_seed, lighting=setup.lighting, **setup.scene_params
+        )
+        self.mapped_reference = self.scene.reference_trajectory()
+        mesh = self.scene.meshes["diffuse"]
+        self.t_lo = (np.asarray(mesh.bounds[0]) - 1.0).astype(np.float32)
+        self.t_hi = (np.asarray(mesh.bounds[1]) + 1.0).astype(np.float32)
+        self.observation_space = observation_space(
+            cfg.n_samples, self.t_lo, self.t_hi, setup.image_size if cfg.include_image else None
+        )
+        self.action_space = action_space(cfg.continuous)
+        self._spread_high = self.observation_space["sample_spread"].high
+        self.steps = CameraSteps.from_degrees(cfg.move_step, cfg.turn_step_deg, cfg.pitch_step_deg)
+        self.reward_fn = get_reward(cfg.reward)
+        self.reward_params = RewardParams(cfg.uncertainty_gain, cfg.step_cost, cfg.success_bonus)
+        self.position = np.zeros((K, 3))
+        self.yaw, self.pitch, self.roll = np.zeros(K), np.zeros(K), np.zeros(K)
+        self.light_scale = np.ones(K)
+        self.previous_uncertainty = np.zeros(K)
+        self.generators: list[torch.Generator | None] = [None] * K
+        self.observed = np.zeros(K, dtype=bool)
+        S, N = setup.image_size, cfg.n_samples
+        self._last_images = np.zeros((K, S, S, 3), np.uint8)
+        self._last_samples = np.zeros((K, N, 4, 4))
+        self._last_log_lik = np.zeros((K, N))
+        self._last_info: dict[str, np.ndarray] = {}
+        self._renderer = None  # created at the first frame: AsyncVectorEnv builds throwaway envs in the parent
+        self.timings: dict[str, float] | None = None  # set to {} to accumulate the PHASES (benchmarks)
+        self.closed = False
+
+    @property
+    def torch_threads(self) -> int:
+        """torch's intra-op threads in this process now."""
+        return torch.get_num_threads()
+
+    # ------------------------------------------------------------------------------------------
+    # camera state
+
+    def world_from_cam(self, idx: Sequence[int] | np.ndarray) -> np.ndarray:
+        """True poses (k, 4, 4) of cameras ``idx`` (R = Ry(yaw) Rx(pitch) Rz(roll))."""
+        return np.stack(
+            [pose_from_xyz_yaw_pitch(*self.position[i], self.yaw[i], self.pitch[i], self.roll[i]) for i in idx]
+        )
+
+    def start(self, i: int, spec: StartSpec, rng: np.random.Generator) -> None:
+        """Place camera ``i`` for a new episode: seed its torch generator from ``rng``, then draw the start."""
+        self.generators[i] = torch.Generator().manual_seed(int(rng.integers(2**62)))
+        s: Start = draw_start(spec, self.scene, self.mapped_reference, rng)
+        self.position[i], self.yaw[i], self.pitch[i], self.roll[i] = s.position, s.yaw, s.pitch, s.roll
+        self.light_scale[i] = s.light_scale
+
+    def move(self, idx: np.ndarray, motions: np.ndarray) -> np.ndarray:
+        """Apply motions (k, 4) to cameras ``idx``. -> collision (k,) bool (a refused translation)."""
+        pos, yaw, pitch, blocked = apply_motion(
+            self.position[idx], self.yaw[idx], self.pitch[idx], motions, self.steps, self.scene.free_space_contains
+        )
+        self.position[idx], self.yaw[idx], self.pitch[idx] = pos, yaw, pitch
+        return blocked
+
+    # ------------------------------------------------------------------------------------------
+    # observation
+
+    @property
+    def renderer(self):
+        if self._renderer is None:
+            self._renderer = get_renderer(self.setup.image_size, self.setup.image_size, self.setup.yfov_deg)
+        return self._renderer
+
+    def _render(self, world_from_cam: np.ndarray, light_scale: np.ndarray) -> np.ndarray:
+        """The k views (k, H, W, 3) uint8: one ``render_many`` call per distinct light scale."""
+        S = self.setup.image_size
+        out = np.empty((len(world_from_cam), S, S, 3), np.uint8)
+        for s in np.unique(light_scale):
+            sel = light_scale == s
+            out[sel] = self.renderer.render_many(self.scene, world_from_cam[sel], light_scale=float(s))
+        return out
+
+    def _tick(self, phase: str, t0: float) -> float:
+        t1 = time.perf_counter()
+        if self.timings is not None:
+            if phase in ("backbone", "scoring") and self.setup.device.type == "cuda":
+                torch.cuda.synchronize(self.setup.device)
+                t1 = time.perf_counter()
+            self.timings[phase] = self.timings.get(phase, 0.0) + (t1 - t0)
+        return t1
+
+    @torch.no_grad()
+    def observe(self, idx: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """Render, localize and score cameras ``idx`` (k,). -> (observation, info) entries of shape (k, ...).
+
+        ``info`` lacks ``collision`` (the caller knows it); ``success`` is computed here.
+        """
+        idx = np.asarray(idx, dtype=np.int64)
+        t = time.perf_counter()
+        T = self.world_from_cam(idx)
+        light = self.light_scale[idx].copy()
+        images = self._render(T, light)
+        t = self._tick("render", t)
+        feats = self.model.features(images)
+        t = self._tick("backbone", t)
+        cfg = self.cfg
+        score, samples, log_lik = self.model.epistemic_score(
+            features=feats,
+            n=cfg.n_samples,
+            m=cfg.m_samples,
+            generator=[self.generators[i] for i in idx],
+            return_samples=True,
+        )
+        t = self._tick("scoring", t)
+        score = score.to("cpu", torch.float64).numpy()
+        uncertainty = uncertainty_from_score(score)
+        obs, info = summarize(samples, T, self.t_lo, self.t_hi, self._spread_high)
+        d_m, d_deg = distance_to_trajectory(T, self.mapped_reference)
+        obs["uncertainty"] = uncertainty[:, None].astype(np.float32)
+        if cfg.include_image:
+            obs["image"] = images
+        obs = {key: obs[key] for key in self.observation_space.spaces}  # the space's key order
+        info = {
+            "world_from_cam": T,
+            **info,
+            "distance_to_map_m": d_m,
+            "distance_to_map_deg": d_deg,
+            "epistemic_score": score,
+            "uncertainty": uncertainty,
+            "light_scale": light,
+        }
+        info["success"] = (
+            (info["t_err_m"] < cfg.success_t_m)
+            & (info["r_err_deg"] < cfg.success_r_deg)
+            & (uncertainty < self.setup.confident_uncertainty)
+        )
+        self._remember(idx, images, samples, log_lik, info)
+        return obs, info
+
+    def _remember(self, idx, images, samples, log_lik, info) -> None:
+        self._last_images[idx] = images
+        self._last_samples[idx] = samples.to("cpu", torch.float64).numpy()
+        self._last_log_lik[idx] = log_lik.to("cpu", torch.float64).numpy()
+        for key, value in info.items():
+            if key not in self._last_info:
+                self._last_info[key] = np.zeros((self.num_envs, *value.shape[1:]), dtype=value.dtype)
+            self._last_info[key][idx] = value
+        self.observed[idx] = True
+
+    # ------------------------------------------------------------------------------------------
+    # rewards and frames
+
+    def reward(self, idx: np.ndarray, info: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """The configured reward of cameras ``idx`` for the step whose ``info`` is given. -> (reward, terminated)."""
+        outcome = StepOutcome(info["uncertainty"], self.previous_uncertainty[idx].copy(), info["success"], info)
+        reward, terminated = self.reward_fn(outcome, self.reward_params)
+        reward = np.asarray(reward, dtype=np.float64).reshape(len(idx))
+        terminated = np.asarray(terminated, dtype=bool).reshape(len(idx))
+        self.previous_uncertainty[idx] = info["uncertainty"]
+        return reward, terminated
+
+    def begin_episode(self, idx: np.ndarray, info: dict[str, np.ndarray]) -> None:
+        """After a reset's observation: the reward's previous uncertainty is the start's."""
+        self.previous_uncertainty[idx] = info["uncertainty"]
+
+    def frame(self, i: int) -> np.ndarray:
+        """``rgb_array`` frame of camera ``i`` (:func:`envs.rendering.compose_frame`)."""
+        if not self.observed[i]:
+            raise RuntimeError("call reset() before render()")
+        last = {
+            "image": self._last_images[i],
+            "samples": self._last_samples[i],
+            "log_lik": self._last_log_lik[i],
+            "info": {key: value[i] for key, value in self._last_info.items()},
+        }
+        return compose_frame(self.scene, last, self.mapped_reference)
+
+    def close(self) -> None:
+        # The GL renderer is process-wide (pyrender's delete() tears down the shared EGL display), so
+        # closing only drops references; closing twice is harmless.
+        self._renderer = None
+        self.observed[:] = False
+        self.closed = True

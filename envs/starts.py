@@ -1,0 +1,155 @@
+"""Starting states of ``CVAEReloc-v0``: the ``reset(options=)`` keys, checked, and the start they draw.
+
+| option | value | start |
+|---|---|---|
+| ``"start"`` | ``"ood"`` (default) | a random OOD family of kind ``offset`` (``synth_scenes.OOD_FAMILIES``) at a random OOD level |
+| | ``"mapped"`` | a random pose of the mapped trajectory, jittered (``Scene.test_poses``) |
+| | ``"random"`` | uniform in free space (``Scene.sample_free_positions``), random heading |
+| ``"ood_family"`` (+ ``"level"``) | any name of ``synth_scenes.OOD_FAMILIES`` | that family, at ``level`` or a random OOD level of the scene |
+| ``"world_from_cam"`` | (4, 4) rigid pose in free space | exactly there |
+| ``"light_scale"`` | float in (0, 1] | dims the scene for the episode (a ``light`` family sets its own) |
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from reloc.geometry import check_world_from_cam
+from synth_scenes import OOD_FAMILIES, Scene, get_ood_family
+
+__all__ = [
+    "START_MODES",
+    "RESET_OPTIONS",
+    "DEFAULT_START_FAMILIES",
+    "StartSpec",
+    "parse_reset_options",
+    "Start",
+    "draw_start",
+]
+
+START_MODES = ("ood", "mapped", "random")
+RESET_OPTIONS = ("start", "ood_family", "level", "world_from_cam", "light_scale")
+DEFAULT_START_FAMILIES = tuple(name for name, family in OOD_FAMILIES.items() if family.kind == "offset")
+"""The families a default (``"ood"``) start draws from: every registered OOD family of kind ``offset``."""
+
+
+@dataclass(frozen=True)
+class StartSpec:
+    """Checked reset options (shared by every camera a vector env resets with them)."""
+
+    start: str = "ood"
+    ood_family: str | None = None
+    level: float | None = None
+    world_from_cam: np.ndarray | None = None
+    light_scale: float | None = None
+
+
+@dataclass(frozen=True)
+class Start:
+    """One drawn start: camera centre (3,), yaw / pitch / roll (rad, R = Ry Rx Rz) and light scale."""
+
+    position: np.ndarray
+    yaw: float
+    pitch: float
+    roll: float
+    light_scale: float
+
+
+def _light_scale(value: Any) -> float:
+    ok = (
+        not isinstance(value, (bool, np.bool_))
+        and isinstance(value, (numbers.Real, np.ndarray))
+        and np.ndim(value) == 0
+        and not np.iscomplexobj(value)
+        and 0 < float(value) <= 1
+    )
+    if not ok:
+        raise ValueError(f"options['light_scale'] must be a number in (0, 1], got {value!r}")
+    return float(value)
+
+
+def parse_reset_options(options: Mapping[str, Any] | None, scene: Scene) -> StartSpec:
+    """Check ``reset(options=)``: unknown keys, start mode, family, level, pose, light. -> :class:`StartSpec`."""
+    if options is None:
+        return StartSpec()
+    if not isinstance(options, Mapping):
+        raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
+    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    if unknown:
+        raise ValueError(f"unknown reset options {unknown}; allowed: {list(RESET_OPTIONS)}")
+    start = options.get("start", "ood")
+    if start not in START_MODES:
+        raise ValueError(f"options['start'] must be one of {START_MODES}, got {start!r}")
+    family = options.get("ood_family")
+    if family is not None:
+        family = get_ood_family(family).name  # ValueError listing the registered families
+        if start != "ood":
+            raise ValueError(f"options['ood_family'] needs start 'ood', got start {start!r}")
+    level = options.get("level")
+    if level is not None:
+        if family is None:
+            raise ValueError("options['level'] needs options['ood_family'] (the family it is a level of)")
+        level = get_ood_family(family).check_level(level)
+        cap = scene.max_level(family)
+        if cap is not None and level > cap + 1e-9:
+            raise ValueError(
+                f"options['level'] {level} exceeds the {scene.family} scene's maximum {cap:.3g} for {family}"
+            )
+    pose = options.get("world_from_cam")
+    if pose is not None:
+        if len(set(options) - {"world_from_cam", "light_scale"}):
+            raise ValueError("options['world_from_cam'] combines only with 'light_scale'")
+        if np.iscomplexobj(pose):
+            raise ValueError("options['world_from_cam'] must be real-valued, got a complex array")
+        T = check_world_from_cam(pose, "options['world_from_cam']", ndim=2).double().numpy()
+        if not scene.free_space_contains(T[:3, 3]):
+            raise ValueError(
+                f"options['world_from_cam'] puts the camera at {T[:3, 3].round(3).tolist()}, outside the free space"
+            )
+        pose = T
+    light = options.get("light_scale")
+    light = None if light is None else _light_scale(light)
+    return StartSpec(start, family, level, pose, light)
+
+
+def _from_pose(world_from_cam: np.ndarray, light_scale: float) -> Start:
+    yaw, pitch, roll = Rotation.from_matrix(world_from_cam[:3, :3]).as_euler("YXZ")
+    return Start(world_from_cam[:3, 3].astype(np.float64).copy(), float(yaw), float(pitch), float(roll), light_scale)
+
+
+def _rot_y(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def draw_start(spec: StartSpec, scene: Scene, mapped_reference: np.ndarray, rng: np.random.Generator) -> Start:
+    """Draw one start from ``spec`` with ``rng`` (the env's ``np_random``)."""
+    light = 1.0 if spec.light_scale is None else spec.light_scale
+    if spec.world_from_cam is not None:
+        return _from_pose(spec.world_from_cam, light)
+    if spec.start == "mapped":
+        return _from_pose(scene.test_poses(1, rng)[0], light)
+    if spec.start == "random":
+        position = scene.sample_free_positions(1, rng)[0]
+        ref = mapped_reference[int(rng.integers(len(mapped_reference)))]
+        T = ref.copy()
+        T[:3, 3] = position
+        T[:3, :3] = _rot_y(float(rng.uniform(-math.pi, math.pi))) @ ref[:3, :3]
+        return _from_pose(T, light)
+    name = spec.ood_family or DEFAULT_START_FAMILIES[int(rng.integers(len(DEFAULT_START_FAMILIES)))]
+    family = get_ood_family(name)
+    if spec.level is not None:
+        level = spec.level
+    else:
+        levels = [lv for lv in scene.default_levels(name) if not family.is_in_distribution(lv)]
+        level = float(levels[int(rng.integers(len(levels)))])
+    if family.kind == "light":
+        light = scene.ood_light_scale(name, level)
+    return _from_pose(scene.ood_poses(name, level, 1, rng)[0], light)

@@ -1,0 +1,201 @@
+"""The batched vector env: Gymnasium's vector contract, and env i == a single env seeded the same way.
+
+Tolerance: the batched backbone and GEMMs round differently from batches of one (measured: features
+differ by ~2.5e-5, observations and uncertainties by <= 2e-4 after a dozen steps), so floats are
+compared with an absolute tolerance of FLOAT_ATOL; poses, flags and everything discrete exactly.
+"""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+import envs  # noqa: F401  (registers CVAEReloc-v0)
+from envs.cvae_reloc import CVAERelocEnv
+from envs.vector import CVAERelocVectorEnv
+
+FLOAT_ATOL = 5e-3
+EXACT_KEYS = {"world_from_cam", "collision", "success", "light_scale", "distance_to_map_m", "distance_to_map_deg"}
+
+
+def assert_batches_match(a, b, where: str) -> None:
+    """Two batched observations or infos agree: exactly for EXACT_KEYS, masks and non-floats; floats to FLOAT_ATOL."""
+    assert set(a) == set(b), (where, sorted(set(a) ^ set(b)))
+    for key in a:
+        x, y = a[key], b[key]
+        if isinstance(x, dict):
+            assert_batches_match(x, y, f"{where}/{key}")
+        elif isinstance(x, np.ndarray) and x.dtype == object:
+            for i, (u, v) in enumerate(zip(x, y)):
+                if u is None or v is None:
+                    assert u is None and v is None, (where, key, i)
+                else:
+                    assert_batches_match(u, v, f"{where}/{key}[{i}]")
+        else:
+            x, y = np.asarray(x), np.asarray(y)
+            assert x.shape == y.shape and x.dtype == y.dtype, (where, key, x.shape, y.shape, x.dtype, y.dtype)
+            if key in EXACT_KEYS or key.startswith("_") or x.dtype.kind not in "f":
+                np.testing.assert_array_equal(x, y, err_msg=f"{where}: {key}")
+            else:
+                np.testing.assert_allclose(x, y, rtol=0, atol=FLOAT_ATOL, err_msg=f"{where}: {key}")
+
+
+@pytest.fixture
+def vec_kwargs(tiny_kwargs):
+    return {**tiny_kwargs, "max_episode_steps": 4}
+
+
+def test_make_vec_gives_the_batched_env_with_batched_spaces(vec_kwargs):
+    vec = gym.make_vec("CVAEReloc-v0", num_envs=3, vectorization_mode="vector_entry_point", **vec_kwargs)
+    assert isinstance(vec.unwrapped, CVAERelocVectorEnv)
+    assert vec.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    single = CVAERelocEnv(**{k: v for k, v in vec_kwargs.items() if k != "max_episode_steps"})
+    assert vec.single_observation_space == single.observation_space
+    assert vec.single_action_space == single.action_space
+    assert vec.observation_space == batch_space(single.observation_space, 3)
+    assert vec.action_space == batch_space(single.action_space, 3)
+    obs, info = vec.reset(seed=0)
+    assert vec.observation_space.contains(obs)
+    assert all(info[f"_{k}"].all() for k in info if not k.startswith("_"))
+    for _ in range(3):
+        obs, reward, terminated, truncated, info = vec.step(vec.action_space.sample())
+        assert vec.observation_space.contains(obs)
+        assert reward.shape == (3,) and reward.dtype == np.float64
+        assert terminated.shape == truncated.shape == (3,) and terminated.dtype == truncated.dtype == np.bool_
+        assert info["world_from_cam"].shape == (3, 4, 4)
+    single.close()
+    vec.close()
+    vec.close()  # idempotent
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_env_i_equals_a_sync_vector_env_of_single_envs(vec_kwargs, mode):
+    """Same seeds, same actions, episodes of 4 steps (autoreset included): the same numbers."""
+    K = 3
+    sync = gym.make_vec(
+        "CVAEReloc-v0", num_envs=K, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, **vec_kwargs
+    )
+    vec = gym.make_vec(
+        "CVAEReloc-v0", num_envs=K, vectorization_mode="vector_entry_point", autoreset_mode=mode, **vec_kwargs
+    )
+    assert vec.metadata["autoreset_mode"] == mode
+    oa, ia = sync.reset(seed=11)
+    ob, ib = vec.reset(seed=11)
+    assert_batches_match(oa, ob, "reset obs")
+    assert_batches_match(ia, ib, "reset info")
+    rng = np.random.default_rng(0)
+    ended = 0
+    for t in range(11):
+        actions = rng.integers(0, 8, K)
+        ra, rb = sync.step(actions), vec.step(actions)
+        assert_batches_match(ra[0], rb[0], f"step {t} obs")
+        assert_batches_match(ra[4], rb[4], f"step {t} info")
+        np.testing.assert_allclose(ra[1], rb[1], rtol=0, atol=FLOAT_ATOL)
+        np.testing.assert_array_equal(ra[2], rb[2])
+        np.testing.assert_array_equal(ra[3], rb[3])
+        ended += int((ra[2] | ra[3]).sum())
+    assert ended >= K  # episodes ended and were reset
+    sync.close()
+    vec.close()
+
+
+def test_next_step_autoreset_semantics(vec_kwargs):
+    vec = CVAERelocVectorEnv(2, **vec_kwargs)
+    vec.reset(seed=0)
+    for _ in range(4):
+        _, _, terminated, truncated, _ = vec.step(np.array([0, 1]))
+    assert (terminated | truncated).all()  # truncated at max_episode_steps = 4 (if not terminated first)
+    obs, reward, terminated, truncated, info = vec.step(np.array([0, 1]))  # the reset step: actions ignored
+    np.testing.assert_array_equal(reward, 0.0)
+    assert not terminated.any() and not truncated.any()
+    assert not info["collision"].any()
+    vec.close()
+
+
+def test_same_seed_same_numbers_and_int_seed_means_seed_plus_i(tiny_kwargs):
+    a = CVAERelocVectorEnv(3, **tiny_kwargs)
+    b = CVAERelocVectorEnv(3, **tiny_kwargs)
+    oa, _ = a.reset(seed=5)
+    ob, _ = b.reset(seed=[5, 6, 7])
+    for key in oa:
+        np.testing.assert_array_equal(oa[key], ob[key])
+    oc, _ = a.reset(seed=6)
+    assert not np.array_equal(oa["pose_samples"], oc["pose_samples"])
+    np.testing.assert_allclose(oc["pose_samples"][0], oa["pose_samples"][1], atol=FLOAT_ATOL)  # env 0 seeded 6
+    a.close()
+    b.close()
+
+
+def test_reset_mask_resets_only_the_masked_envs(tiny_kwargs):
+    vec = CVAERelocVectorEnv(3, **tiny_kwargs)
+    obs0, _ = vec.reset(seed=0)
+    obs1, info1 = vec.reset(seed=[None, 42, None], options={"reset_mask": np.array([False, True, False])})
+    np.testing.assert_array_equal(obs1["pose_samples"][[0, 2]], obs0["pose_samples"][[0, 2]])
+    assert not np.array_equal(obs1["pose_samples"][1], obs0["pose_samples"][1])
+    np.testing.assert_array_equal(info1["_world_from_cam"], [False, True, False])
+    vec.close()
+
+
+def test_render_returns_one_frame_per_env(tiny_kwargs):
+    vec = CVAERelocVectorEnv(2, render_mode="rgb_array", **tiny_kwargs)
+    vec.reset(seed=0)
+    frames = vec.render()
+    assert isinstance(frames, tuple) and len(frames) == 2
+    assert all(f.shape == (256, 512, 3) and f.dtype == np.uint8 for f in frames)
+    vec.close()
+
+
+def test_async_vector_envs_fork_and_spawn_close_with_no_children_left(tiny_checkpoint, run_py):
+    """make_vec(async) in a fresh interpreter (default 'fork' context) and with 'spawn'; workers use one
+    intra-op thread while the parent has two.
+
+    A fresh process is needed: this test process already holds a GL context, and GL contexts do
+    not survive fork() (synth_scenes then raises a clear error instead of hanging)."""
+    code = f"""
+import multiprocessing as mp
+import gymnasium as gym, numpy as np, torch
+import envs
+torch.set_num_threads(2)
+for kw in ({{}}, {{"context": "spawn"}}):
+    v = gym.make_vec("CVAEReloc-v0", num_envs=2, vectorization_mode="async", vector_kwargs=kw,
+                     checkpoint=r"{tiny_checkpoint}", n_samples=4, m_samples=4)
+    obs, info = v.reset(seed=[0, 1])
+    assert obs["pose_samples"].shape == (2, 4, 7), obs["pose_samples"].shape
+    obs, r, term, trunc, info = v.step(np.array([0, 4]))
+    assert r.shape == (2,)
+    assert v.get_attr("torch_threads") == (1, 1), v.get_attr("torch_threads")
+    v.close()
+    assert mp.active_children() == [], mp.active_children()
+assert torch.get_num_threads() == 2
+print("ok")
+"""
+    out = run_py(code)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "ok" in out.stdout
+
+
+def test_device_auto_resolves_and_generators_stay_on_the_cpu(tiny_kwargs):
+    env = CVAERelocEnv(device="auto", **tiny_kwargs)
+    want = "cuda" if torch.cuda.is_available() else "cpu"
+    assert env.setup.device.type == want and env.model.device.type == want
+    env.reset(seed=0)
+    assert env.core.generators[0].device.type == "cpu"  # the same draws on every device (reloc.rng)
+    env.close()
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_single_and_vector_env_run_on_cuda(tiny_kwargs):
+    env = CVAERelocEnv(device="cuda", **tiny_kwargs)
+    obs_gpu, _ = env.reset(seed=0)
+    assert env.model.device.type == "cuda"
+    cpu = CVAERelocEnv(device="cpu", **tiny_kwargs)
+    obs_cpu, _ = cpu.reset(seed=0)
+    np.testing.assert_allclose(obs_gpu["pose_samples"], obs_cpu["pose_samples"], atol=1e-2)
+    vec = CVAERelocVectorEnv(4, device="cuda", **tiny_kwargs)
+    vec.reset(seed=0)
+    obs, *_ = vec.step(np.arange(4))
+    assert obs["pose_samples"].shape == (4, 8, 7)
+    for e in (env, cpu, vec):
+        e.close()
