@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from .rewards import REWARDS
+from .starts import START_MODES
 
 __all__ = ["EnvConfig", "MAX_SAMPLES", "IMAGE_SIZE_RANGE"]
 
@@ -67,6 +68,7 @@ class EnvConfig:
     include_image: bool = False
     continuous: bool = False
     reward: str = "confident_correct"
+    start: str = "ood"
     move_step: float = 0.25
     turn_step_deg: float = 15.0
     pitch_step_deg: float = 10.0
@@ -102,6 +104,8 @@ class EnvConfig:
         _flag("continuous", self.continuous)
         if self.reward not in REWARDS:
             raise ValueError(f"reward must be one of {sorted(REWARDS)}, got {self.reward!r}")
+        if self.start not in START_MODES:
+            raise ValueError(f"start must be one of {START_MODES}, got {self.start!r}")
         s(self, "move_step", _real("move_step", self.move_step, lo=0.0, hi=10.0, lo_open=True))
         s(self, "turn_step_deg", _real("turn_step_deg", self.turn_step_deg, lo=0.0, hi=180.0, lo_open=True))
         s(self, "pitch_step_deg", _real("pitch_step_deg", self.pitch_step_deg, lo=0.0, hi=90.0, lo_open=True))

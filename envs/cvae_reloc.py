@@ -110,7 +110,8 @@ class CVAERelocEnv(gym.Env):
 
     ## Starting State
 
-    ``reset(seed=, options=)``; ``options`` may hold ``"start"``: ``"ood"`` (default: a random OOD
+    ``reset(seed=, options=)``; ``options`` may hold ``"start"`` (default: the ``start`` argument, itself
+    ``"ood"`` by default; autoresets of vector envs use it too): ``"ood"`` (a random OOD
     family of kind ``offset`` of ``synth_scenes.OOD_FAMILIES`` — lateral, height, yaw, pitch — at a
     random non-zero level of the scene's default levels), ``"mapped"`` (a random pose of the mapped
     trajectory, jittered), ``"random"`` (uniform in free space, random heading); or ``"ood_family"``
@@ -146,7 +147,7 @@ class CVAERelocEnv(gym.Env):
 
     ``gym.make("CVAEReloc-v0", scene_family=None, scene_params=None, scene_seed=None,
     lighting=None, checkpoint=None, n_samples=32, m_samples=32, image_size=None,
-    include_image=False, continuous=False, reward="confident_correct", move_step=0.25,
+    include_image=False, continuous=False, reward="confident_correct", start="ood", move_step=0.25,
     turn_step_deg=15.0, pitch_step_deg=10.0, success_t_m=0.5, success_r_deg=10.0,
     confident_uncertainty=None, uncertainty_gain=0.1, step_cost=0.01, success_bonus=1.0,
     yfov_deg=None, device="cpu", torch_threads=None, render_mode=None)``, checked by
@@ -226,7 +227,7 @@ class CVAERelocEnv(gym.Env):
             raise RuntimeError("reset() called on a closed CVAERelocEnv")
         super().reset(seed=seed)
         self._ready, self._reset_failed = False, True
-        spec = parse_reset_options(options, self._core.scene)
+        spec = parse_reset_options(options, self._core.scene, self.config.start)
         self._core.start(0, spec, self.np_random)
         obs, info = self._core.observe(np.array([0]))
         info["collision"] = np.zeros(1, dtype=bool)

@@ -83,10 +83,13 @@ class SB3VecEnv(VecEnv):
         dones = terminated | truncated
         out = []
         for i in range(self.num_envs):
-            info = _env_info(infos, i)
-            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-            if dones[i]:
+            if dones[i]:  # SB3: the final step's info; the reset's goes to reset_infos
+                info = _env_info(infos["final_info"], i)
                 info["terminal_observation"] = infos["final_obs"][i]
+                self.reset_infos[i] = _env_info(infos, i)
+            else:
+                info = _env_info(infos, i)
+            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             out.append(info)
         return obs, rewards.astype(np.float32), dones, out
 

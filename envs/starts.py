@@ -2,7 +2,7 @@
 
 | option | value | start |
 |---|---|---|
-| ``"start"`` | ``"ood"`` (default) | a random OOD family of kind ``offset`` (``synth_scenes.OOD_FAMILIES``) at a random OOD level |
+| ``"start"`` | ``"ood"`` (default: the env's ``start`` argument) | a random OOD family of kind ``offset`` (``synth_scenes.OOD_FAMILIES``) at a random OOD level |
 | | ``"mapped"`` | a random pose of the mapped trajectory, jittered (``Scene.test_poses``) |
 | | ``"random"`` | uniform in free space (``Scene.sample_free_positions``), random heading |
 | ``"ood_family"`` (+ ``"level"``) | any name of ``synth_scenes.OOD_FAMILIES`` | that family, at ``level`` or a random OOD level of the scene |
@@ -75,16 +75,20 @@ def _light_scale(value: Any) -> float:
     return float(value)
 
 
-def parse_reset_options(options: Mapping[str, Any] | None, scene: Scene) -> StartSpec:
-    """Check ``reset(options=)``: unknown keys, start mode, family, level, pose, light. -> :class:`StartSpec`."""
+def parse_reset_options(options: Mapping[str, Any] | None, scene: Scene, default_start: str = "ood") -> StartSpec:
+    """Check ``reset(options=)``: unknown keys, start mode, family, level, pose, light. -> :class:`StartSpec`.
+
+    ``default_start`` (the env's ``start`` argument) applies when ``options`` name no start (an
+    ``"ood_family"`` implies ``"ood"``); autoresets use it too.
+    """
     if options is None:
-        return StartSpec()
+        return StartSpec(start=default_start)
     if not isinstance(options, Mapping):
         raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
     unknown = sorted(set(options) - set(RESET_OPTIONS))
     if unknown:
         raise ValueError(f"unknown reset options {unknown}; allowed: {list(RESET_OPTIONS)}")
-    start = options.get("start", "ood")
+    start = options.get("start", "ood" if "ood_family" in options else default_start)
     if start not in START_MODES:
         raise ValueError(f"options['start'] must be one of {START_MODES}, got {start!r}")
     family = options.get("ood_family")

@@ -1,0 +1,135 @@
+"""Stable-Baselines3: the env passes SB3's checker, the batched vector env adapts to SB3's VecEnv
+semantics, and PPO measurably improves its return on a tiny setting."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from envs.cvae_reloc import CVAERelocEnv
+from envs.rewards import REWARDS, register_reward
+from reloc.runtime import num_threads
+
+sb3 = pytest.importorskip("stable_baselines3")
+from stable_baselines3 import PPO  # noqa: E402
+from stable_baselines3.common.env_checker import check_env as sb3_check_env  # noqa: E402
+from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
+
+from envs.sb3 import SB3VecEnv, make_sb3_vec_env  # noqa: E402  (needs stable-baselines3)
+
+FLOAT_ATOL = 5e-3  # batched vs batch-of-one rounding (see test_vector.py)
+
+
+def test_sb3_check_env_passes(tiny_kwargs):
+    env = gym.wrappers.TimeLimit(CVAERelocEnv(**tiny_kwargs), max_episode_steps=20)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sb3_check_env(env, warn=True)
+    # SB3 only *warns* that pose_samples is (N, 7) rather than flat; MultiInputPolicy flattens it.
+    unexpected = [str(w.message) for w in caught if "pose_samples" not in str(w.message)]
+    unexpected = [m for m in unexpected if "pkg_resources" not in m and "latent collapse" not in m]
+    assert not unexpected, unexpected
+    env.close()
+
+
+def test_adapter_matches_dummy_vec_env_of_single_envs(tiny_kwargs):
+    """SB3 semantics: same-step reset, terminal_observation, TimeLimit.truncated; same numbers as DummyVecEnv."""
+    K, T = 3, 3
+    ours = make_sb3_vec_env(K, max_episode_steps=T, **tiny_kwargs)
+    dummy = DummyVecEnv(
+        [lambda: gym.wrappers.TimeLimit(CVAERelocEnv(**tiny_kwargs), max_episode_steps=T) for _ in range(K)]
+    )
+    ours.seed(4)
+    dummy.seed(4)
+    oa, ob = ours.reset(), dummy.reset()
+    for key in oa:
+        np.testing.assert_allclose(oa[key], ob[key], atol=FLOAT_ATOL)
+    ended = 0
+    for t in range(2 * T):
+        actions = np.array([(t + i) % 8 for i in range(K)])
+        ours.step_async(actions)
+        dummy.step_async(actions)
+        (oa, ra, da, ia), (ob, rb, db, ib) = ours.step_wait(), dummy.step_wait()
+        np.testing.assert_array_equal(da, db)
+        ended += int(da.sum())
+        np.testing.assert_allclose(ra, rb, atol=FLOAT_ATOL)
+        for key in oa:
+            np.testing.assert_allclose(oa[key], ob[key], atol=FLOAT_ATOL, err_msg=f"step {t} {key}")
+        for a, b in zip(ia, ib):
+            assert a["TimeLimit.truncated"] == b["TimeLimit.truncated"]
+            assert ("terminal_observation" in a) == ("terminal_observation" in b)
+            if "terminal_observation" in a:
+                for key in a["terminal_observation"]:
+                    np.testing.assert_allclose(
+                        a["terminal_observation"][key], b["terminal_observation"][key], atol=FLOAT_ATOL
+                    )
+            np.testing.assert_allclose(a["uncertainty"], b["uncertainty"], atol=FLOAT_ATOL)
+    assert ended >= K  # every env ended at least one episode (time limit or success)
+    ours.close()
+    dummy.close()
+
+
+def test_adapter_needs_same_step_autoreset(tiny_kwargs):
+    from envs.vector import CVAERelocVectorEnv
+
+    with pytest.raises(ValueError, match="autoreset_mode=SAME_STEP"):
+        SB3VecEnv(CVAERelocVectorEnv(2, **tiny_kwargs))
+
+
+@pytest.fixture
+def keep_heading_reward():
+    """A tiny, learnable task: stay aligned with the mapped trajectory (turning or pitching costs)."""
+    name = "test_keep_heading"
+
+    def keep_heading(step, params):
+        return -np.asarray(step.info["distance_to_map_deg"], dtype=float) / 30.0, np.zeros(step.size, dtype=bool)
+
+    register_reward(name, keep_heading, replace=True)
+    yield name
+    REWARDS.pop(name, None)
+
+
+def _mean_return(model, venv, seeds: int = 2) -> float:
+    """Mean undiscounted return of ``seeds`` rounds of K fixed-seed episodes (stochastic policy)."""
+    returns = []
+    for s in range(seeds):
+        venv.seed(1000 + 100 * s)
+        torch.manual_seed(s)
+        obs, total, done = venv.reset(), np.zeros(venv.num_envs), np.zeros(venv.num_envs, bool)
+        while not done.all():
+            action, _ = model.predict(obs, deterministic=False)
+            obs, reward, dones, _ = venv.step(action)
+            total += reward * ~done
+            done |= dones
+        returns += total.tolist()
+    return float(np.mean(returns))
+
+
+def test_ppo_improves_the_return_over_its_initial_policy(tiny_kwargs, keep_heading_reward):
+    """PPO on the batched vector env (8 cameras, 12-step episodes from mapped starts, reward -rotation
+    distance to the map / 30 deg): after 3072 env steps the policy's mean return beats its initial
+    (near-uniform) policy's by a margin. Fixed seeds; random turning costs about -8 per episode, never
+    turning about -1."""
+    with num_threads(1):
+        venv = make_sb3_vec_env(8, max_episode_steps=12, reward=keep_heading_reward, start="mapped", **tiny_kwargs)
+        model = PPO(
+            "MultiInputPolicy",
+            venv,
+            n_steps=48,
+            batch_size=64,
+            n_epochs=5,
+            learning_rate=3e-3,
+            gamma=0.9,
+            seed=0,
+            device="cpu",
+            verbose=0,
+        )
+        before = _mean_return(model, venv)
+        model.learn(total_timesteps=3072)
+        after = _mean_return(model, venv)
+        venv.close()
+    print(f"PPO mean return: initial policy {before:.2f}, after 3072 steps {after:.2f}")
+    assert after > before + 1.5, (before, after)
+    assert after > 0.6 * before, (before, after)  # returns are negative: at least 40 % of the cost gone
