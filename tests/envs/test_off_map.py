@@ -3,23 +3,27 @@
 Measured on the bundled corridor CVAE (landmarks 0, N = M = 32; see README "Uncertainty by
 distance"): the median uncertainty rises once yaw exceeds ~0.8 rad and peaks around 1.6 rad; at
 ~pi it falls back because the corridor looks the same backwards (its 180 degree symmetry maps the
-view onto the mapped trajectory's). Lateral and height offsets barely move the median: the tests
-below assert what holds, with margins, over several seeds.
+view onto the mapped trajectory's). Lateral and height offsets barely move the median.
+
+The assertions are scale-free (AUROC, Spearman rho, the share above the on-map median), with
+margins, over fixed seeds: they hold for any CVAE bundled in ``envs/assets`` whose uncertainty
+separates rotated views from mapped ones, not for one model's numbers.
 """
 
 import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-from envs.cvae_reloc import CVAERelocEnv, bundled_checkpoint_path
+from envs.cvae_reloc import CVAERelocEnv
+from envs.setup import bundled_checkpoint_path
+from reloc.metrics import auroc
+from synth_scenes import RenderingUnavailable
 
 pytestmark = pytest.mark.skipif(not bundled_checkpoint_path().exists(), reason="bundled checkpoint missing")
 
 
 @pytest.fixture(scope="module")
 def env():
-    from synth_scenes import RenderingUnavailable
-
     e = CVAERelocEnv(n_samples=32, m_samples=32)
     try:
         e.reset(seed=0)
@@ -41,8 +45,9 @@ def _uncertainties(env, family, level, seed, n):
 def test_rotated_off_trajectory_is_more_uncertain(env, seed):
     on = np.concatenate([_uncertainties(env, "yaw", 0.0, seed, 12), _uncertainties(env, "lateral", 0.0, seed + 50, 4)])
     off = np.concatenate([_uncertainties(env, "yaw", lv, seed, 8) for lv in (0.8, 1.2, 1.6)])
-    assert np.median(off) > np.median(on) + 2.0, (np.median(on), np.median(off))
-    assert np.mean(off) > np.mean(on) + 2.0
+    labels = np.r_[np.zeros(len(on)), np.ones(len(off))]
+    score = auroc(np.r_[on, off], labels)
+    assert score > 0.75, (score, np.median(on), np.median(off))
     assert (off > np.median(on)).mean() > 0.6
 
 
@@ -52,8 +57,8 @@ def test_uncertainty_grows_with_yaw_until_it_saturates(env):
     lv, u = np.array(rows).T
     rho = spearmanr(lv, u).statistic
     assert rho > 0.3, rho
-    medians = [np.median(u[lv == x]) for x in levels]
-    assert medians[-1] > medians[0] + 2.0 and medians[2] > medians[0] + 2.0, medians
+    on, far = u[lv == 0.0], u[lv >= 0.8]
+    assert auroc(np.r_[on, far], np.r_[np.zeros(len(on)), np.ones(len(far))]) > 0.75
 
 
 def test_distance_to_map_is_reported_and_grows(env):
