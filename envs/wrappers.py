@@ -7,9 +7,10 @@ restarted at every reset::
 
     env = UncertaintyEMA(gym.make("CVAEReloc-v0"), alpha=0.8)
 
-Measured with the bundled model (``examples/temporal_filtering.py``), the EMA separates on- from
-off-map frames of random walks at least as well as the raw value; it lags behind a camera that
-has just returned to the map.
+Measured with the bundled model (``docs/benchmark.md``, "Temporal filtering";
+``examples/temporal_filtering.py --episodes 48``): on random walks an EMA with weight 0.8 raised the
+on- vs off-map AUROC from 0.61 (raw) to 0.72 (paired bootstrap over episodes: +0.11 [+0.04, +0.19]);
+it lags behind a camera that has just returned to the map.
 """
 
 from __future__ import annotations

@@ -1,86 +1,246 @@
-"""Environment speed benchmark (prints JSON): CVAEReloc-v0 steps/s and where the time goes.
+"""Environment throughput benchmark: env-steps/s of CVAEReloc-v0 as RL users run it (prints JSON + Markdown).
 
-    python examples/bench_env.py [--steps 200]
+    python examples/bench_env.py [--sizes 64 128] [--seconds 6] [--threads 1] [--out bench_env.json]
 
-For N = M = 32 at 64 and 128 px, with and without the image in the observation: steps/s of
-``env.step`` with random actions, and the per-step time of its parts (render, backbone, CVAE
-scoring, the rest) measured by timing the same calls in isolation on the same poses.
+In one run, on this machine, at N = M = 32 and each image size: env-steps/s of the single env, a
+``SyncVectorEnv`` of K = 8 single envs, an ``AsyncVectorEnv`` of 2 worker processes (one intra-op
+thread each) and the batched vector env (``vector_entry_point``) at K = 8 and 32, with random
+actions; the share of a step spent in render / backbone / scoring / the rest (measured inside the
+steps, :attr:`envs.core.RelocCore.timings`); and the achieved GFLOP/s of the backbone and of the
+CVAE scoring (FLOPs counted by ``torch.utils.flop_counter``) against this machine's fp32 matmul peak
+measured in the same run (best of 2048^3 and 1024^3 GEMMs on the same threads). The ratios of the
+last table compare rows of this run only.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
+import os
 import time
+from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+import envs  # noqa: F401  (registers CVAEReloc-v0)
+from envs.core import PHASES
+from reloc.runtime import set_threads
+
+logger = logging.getLogger("bench_env")
+
+N = M = 32
 
 
-def bench(size: int, include_image: bool, steps: int, n: int = 32, m: int = 32, window: int = 0) -> dict:
-    from envs.cvae_reloc import CVAERelocEnv
+def matmul_peak_gflops(threads: int, repeats: int = 5) -> float:
+    """Best fp32 GEMM rate (GFLOP/s) of 1024^3 and 2048^3 products on ``threads`` threads."""
+    best = 0.0
+    for n in (1024, 2048):
+        a, b = torch.randn(n, n), torch.randn(n, n)
+        a @ b
+        for _ in range(repeats):
+            t = time.perf_counter()
+            a @ b
+            best = max(best, 2 * n**3 / (time.perf_counter() - t) / 1e9)
+    return best
 
-    env = CVAERelocEnv(
-        image_size=size, include_image=include_image, n_samples=n, m_samples=m, uncertainty_window=window
-    )
-    env.reset(seed=0, options={"start": "mapped"})
+
+def _run(step, reset, k: int, seconds: float, min_steps: int) -> tuple[float, int]:
+    """Step for ~``seconds`` (at least ``min_steps`` calls) after 2 warm-up calls. -> (env-steps/s, calls)."""
+    reset()
+    step()
+    step()
+    calls, t0 = 0, time.perf_counter()
+    while calls < min_steps or time.perf_counter() - t0 < seconds:
+        step()
+        calls += 1
+    return calls * k / (time.perf_counter() - t0), calls
+
+
+def bench_single(size: int, seconds: float) -> dict:
+    env = gym.make("CVAEReloc-v0", image_size=size, n_samples=N, m_samples=M)
     rng = np.random.default_rng(0)
-    actions = rng.integers(0, 8, steps)
-    for a in actions[:10]:  # warm-up
-        env.step(int(a))
-    poses = []
+    core = env.unwrapped.core
+
+    def step():
+        _, _, term, trunc, _ = env.step(int(rng.integers(8)))
+        if term or trunc:
+            env.reset()
+
+    env.reset(seed=0)
+    env.step(0)
+    core.timings = {}
     t0 = time.perf_counter()
-    for a in actions:
-        _, _, term, _, info = env.step(int(a))
-        poses.append(info["world_from_cam"])
-        if term:
-            env.reset(seed=int(a))
-    total = time.perf_counter() - t0
-    # component timings on the same poses
-    r = env._renderer
-    t = time.perf_counter()
-    imgs = [r.render(env.scene, T) for T in poses]
-    t_render = time.perf_counter() - t
-    t = time.perf_counter()
-    with torch.no_grad():
-        feats = [env.model.features(im[None]) for im in imgs]
-    t_backbone = time.perf_counter() - t
-    g = torch.Generator().manual_seed(0)
-    t = time.perf_counter()
-    for f in feats:
-        env.model.epistemic_score(features=f, n=n, m=m, generator=g, return_samples=True)
-    t_score = time.perf_counter() - t
+    rate, calls = _run(step, lambda: None, 1, seconds, 10)
+    wall = time.perf_counter() - t0
+    out = {"mode": "single", "K": 1, "env_steps_per_s": rate, **_shares(core.timings, wall)}
     env.close()
-    k = len(poses)
-    ms = lambda x: 1000 * x / k  # noqa: E731
+    return out
+
+
+def bench_sync(size: int, k: int, seconds: float) -> dict:
+    vec = gym.make_vec("CVAEReloc-v0", num_envs=k, vectorization_mode="sync", image_size=size, n_samples=N, m_samples=M)
+    vec.reset(seed=0)
+    rate, _ = _run(lambda: vec.step(vec.action_space.sample()), lambda: None, k, seconds, 3)
+    vec.close()
+    return {"mode": "sync", "K": k, "env_steps_per_s": rate}
+
+
+def bench_async(size: int, workers: int, seconds: float) -> dict:
+    vec = gym.make_vec(
+        "CVAEReloc-v0",
+        num_envs=workers,
+        vectorization_mode="async",
+        vector_kwargs={"context": "spawn"},  # this process holds a GL context and torch's thread pool
+        image_size=size,
+        n_samples=N,
+        m_samples=M,
+    )
+    vec.reset(seed=0)
+    rate, _ = _run(lambda: vec.step(vec.action_space.sample()), lambda: None, workers, seconds, 10)
+    threads = vec.get_attr("torch_threads")
+    vec.close()
+    return {"mode": "async", "K": workers, "env_steps_per_s": rate, "worker_threads": list(threads)}
+
+
+def bench_batched(size: int, k: int, seconds: float) -> dict:
+    vec = gym.make_vec(
+        "CVAEReloc-v0", num_envs=k, vectorization_mode="vector_entry_point", image_size=size, n_samples=N, m_samples=M
+    )
+    core = vec.unwrapped.core
+    vec.reset(seed=0)
+    vec.step(vec.action_space.sample())
+    core.timings = {}
+    t0 = time.perf_counter()
+    rate, calls = _run(lambda: vec.step(vec.action_space.sample()), lambda: None, k, seconds, 3)
+    wall = time.perf_counter() - t0
+    out = {"mode": "batched", "K": k, "env_steps_per_s": rate, **_shares(core.timings, wall)}
+    out["ms_per_env_step"] = {p: 1000 * core.timings.get(p, 0.0) / (calls + 2) / k for p in PHASES}
+    vec.close()
+    return out
+
+
+def _shares(timings: dict, wall: float) -> dict:
+    shares = {p: timings.get(p, 0.0) / wall for p in PHASES}
+    shares["rest"] = max(0.0, 1.0 - sum(shares.values()))
+    return {"share": shares}
+
+
+@torch.no_grad()
+def compute_efficiency(k: int, peak: float, repeats: int = 3) -> dict:
+    """GFLOP/s of the backbone and the scoring at batch ``k`` (bundled model, random inputs)."""
+    env = gym.make("CVAEReloc-v0", n_samples=N, m_samples=M)
+    model = env.unwrapped.model
+    S = model.config.image_size
+    x = torch.rand(k, 3, S, S).contiguous(memory_format=torch.channels_last)
+    feats = torch.randn(k, model.feature_dim)
+    gens = [torch.Generator().manual_seed(i) for i in range(k)]
+    with FlopCounterMode(display=False) as fc:
+        model.backbone(x)
+    backbone_flops = fc.get_total_flops()
+    with FlopCounterMode(display=False) as fc:
+        model.epistemic_score(features=feats, n=N, m=M, generator=gens)
+    scoring_flops = fc.get_total_flops()
+
+    def best(fn) -> float:
+        fn()
+        times = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t)
+        return min(times)
+
+    t_backbone = best(lambda: model.backbone(x))
+    t_scoring = best(lambda: model.epistemic_score(features=feats, n=N, m=M, generator=gens))
+    with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU]) as prof:
+        model.epistemic_score(features=feats, n=N, m=M, generator=gens)
+    gemm = {"aten::addmm", "aten::mm", "aten::bmm", "aten::addmm_", "aten::baddbmm", "aten::matmul"}
+    total = sum(e.self_cpu_time_total for e in prof.key_averages())
+    by_op = sorted(((e.key, e.self_cpu_time_total / total) for e in prof.key_averages()), key=lambda kv: -kv[1])
+    env.close()
+    gf_b, gf_s = backbone_flops / t_backbone / 1e9, scoring_flops / t_scoring / 1e9
     return {
-        "size": size,
-        "include_image": include_image,
-        "n": n,
-        "m": m,
-        "uncertainty_window": window,
-        "steps_per_s": k / total,
-        "ms_per_step": ms(total),
-        "render_ms": ms(t_render),
-        "backbone_ms": ms(t_backbone),
-        "scoring_ms": ms(t_score),
-        "other_ms": ms(total - t_render - t_backbone - t_score),
+        "batch": k,
+        "matmul_peak_gflops": peak,
+        "backbone_gflop_per_image": backbone_flops / k / 1e9,
+        "backbone_gflops": gf_b,
+        "backbone_fraction_of_peak": gf_b / peak,
+        "scoring_gflop_per_image": scoring_flops / k / 1e9,
+        "scoring_gflops": gf_s,
+        "scoring_fraction_of_peak": gf_s / peak,
+        "scoring_time_share_gemm": sum(v for k_, v in by_op if k_ in gemm),
+        "scoring_top_ops": [(k_, round(v, 3)) for k_, v in by_op[:8]],
     }
 
 
-def main(steps: int = 200) -> list[dict]:
-    from reloc.train import set_threads
+def markdown(rows: list[dict], eff: dict, threads: int) -> str:
+    lines = [
+        f"CVAEReloc-v0, N = M = {N}, {threads} intra-op thread(s) in the main process, {os.cpu_count()} cores",
+        "",
+        "| size | mode | K | env-steps/s | render | backbone | scoring | rest |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        sh = r.get("share")
+        parts = " | ".join(f"{100 * sh[p]:.0f} %" for p in (*PHASES, "rest")) if sh else " | | | "
+        lines.append(f"| {r['size']} | {r['mode']} | {r['K']} | {r['env_steps_per_s']:.1f} | {parts} |")
+    for size in sorted({r["size"] for r in rows}):
+        get = {(r["mode"], r["K"]): r["env_steps_per_s"] for r in rows if r["size"] == size}
+        b32 = get.get(("batched", 32))
+        if b32:
+            lines.append(
+                f"\n{size}²: batched K=32 / single = {b32 / get[('single', 1)]:.2f}x (target >= 3), "
+                f"/ async 2 workers = {b32 / get[('async', 2)]:.2f}x (target >= 2), "
+                f"{b32:.1f} env-steps/s (target >= 100 at 128²)"
+            )
+    lines.append(
+        f"\nCompute at batch {eff['batch']}: fp32 matmul peak {eff['matmul_peak_gflops']:.0f} GFLOP/s; backbone "
+        f"{eff['backbone_gflops']:.0f} GFLOP/s ({100 * eff['backbone_fraction_of_peak']:.0f} %, "
+        f"{eff['backbone_gflop_per_image']:.2f} GFLOP/image); scoring {eff['scoring_gflops']:.0f} GFLOP/s "
+        f"({100 * eff['scoring_fraction_of_peak']:.0f} %, target >= 50 %; {eff['scoring_gflop_per_image']:.2f} "
+        f"GFLOP/image; GEMMs take {100 * eff['scoring_time_share_gemm']:.0f} % of its time)"
+    )
+    return "\n".join(lines)
 
-    set_threads()
-    rows = [bench(size, img, steps) for size in (64, 128) for img in (False, True)]
-    rows.append(bench(128, False, steps, window=4))  # sequence uncertainty: 3 more likelihood evaluations per step
-    base = next(r for r in rows if r["size"] == 128 and not r["include_image"] and r["uncertainty_window"] == 0)
-    rows[-1]["slowdown_vs_window_0"] = base["steps_per_s"] / rows[-1]["steps_per_s"]
-    return rows
+
+def main(sizes=(64, 128), seconds: float = 6.0, threads: int | None = 1, out: str | None = None) -> dict:
+    threads = set_threads(threads)
+    peak = matmul_peak_gflops(threads)
+    rows = []
+    for size in sizes:
+        for fn, args in (
+            (bench_single, ()),
+            (bench_sync, (8,)),
+            (bench_async, (2,)),
+            (bench_batched, (8,)),
+            (bench_batched, (32,)),
+        ):
+            row = {"size": size, **fn(size, *args, seconds)}
+            logger.info("%s", row)
+            rows.append(row)
+    eff = compute_efficiency(32, peak)
+    result = {"threads": threads, "n_samples": N, "m_samples": M, "rows": rows, "compute": eff}
+    result["markdown"] = markdown(rows, eff, threads)
+    if out:
+        path = Path(out)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(result, indent=1))
+        os.replace(tmp, path)
+    return result
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[64, 128])
+    ap.add_argument("--seconds", type=float, default=6.0, help="stepping time per configuration")
+    ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads of the main process")
+    ap.add_argument("--out", help="also write the JSON here")
     a = ap.parse_args()
-    print(json.dumps({"threads": torch.get_num_threads(), "results": main(a.steps)}, indent=1))
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    res = main(tuple(a.sizes), a.seconds, a.threads, a.out)
+    print(json.dumps({k: v for k, v in res.items() if k != "markdown"}, indent=1))
+    print(res["markdown"])

@@ -21,13 +21,21 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
+import gymnasium as gym
+import matplotlib.pyplot as plt
 import numpy as np
+
+import envs  # noqa: F401  (registers CVAEReloc-v0)
+from envs.actions import DISCRETE_MOTIONS
+from reloc.runtime import set_threads
+from synth_scenes import OOD_FAMILIES
 
 logger = logging.getLogger("demo")
 
-FAMILIES = ("yaw", "lateral", "height", "pitch", "light")
-# actions of CVAEReloc-v0 and their inverses (for undo)
-INVERSE = {0: 1, 1: 0, 2: 3, 3: 2, 4: 5, 5: 4, 6: 7, 7: 6}
+FAMILIES = tuple(name for name, family in OOD_FAMILIES.items() if family.kind in ("offset", "light"))
+# actions of CVAEReloc-v0 and their inverses (for undo): the action whose motion is the negated one
+INVERSE = {a: int(np.flatnonzero((DISCRETE_MOTIONS == -m).all(1))[0]) for a, m in enumerate(DISCRETE_MOTIONS)}
 
 
 @dataclass(frozen=True)
@@ -167,16 +175,8 @@ def run_episodes(env, agent_name: str, episodes: int, steps: int, record_frames:
 
 
 def main(cfg: DemoConfig) -> Path:
-    import gymnasium as gym
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    import envs  # noqa: F401
-    from reloc.train import set_threads
-
-    set_threads()
+    plt.switch_backend("Agg")
+    set_threads(1)  # one intra-op thread: robust on a shared CPU (see envs/README.md, "Threads")
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -186,7 +186,9 @@ def main(cfg: DemoConfig) -> Path:
     rows = distance_sweep(env, cfg.seeds)
     table, md = summarize_sweep(rows)
     _write_json(out / "uncertainty_by_distance.json", {"rows": rows, "summary": table})
-    (out / "uncertainty_by_distance.md").write_text(md + "\n")
+    tmp = out / "uncertainty_by_distance.md.tmp"
+    tmp.write_text(md + "\n")
+    os.replace(tmp, out / "uncertainty_by_distance.md")
     print(
         "Uncertainty (-epistemic score) and error by distance to the mapped trajectory "
         f"(bundled model, N = M = {cfg.n_samples}, {cfg.seeds} seeds x 2 placements per level):\n"
@@ -222,7 +224,7 @@ def main(cfg: DemoConfig) -> Path:
     print("|---|---|---|---|---|---|---|---|")
     for agent in ("random", "uncertainty_seeking"):
         sel = [e for e in episodes if e["agent"] == agent]
-        f = lambda k: np.mean([e[k] for e in sel])  # noqa: E731
+        f = lambda k, sel=sel: np.mean([e[k] for e in sel])  # noqa: E731
         print(
             f"| {agent} | {f('start_uncertainty'):.2f} | {f('final_uncertainty'):.2f} | {f('min_uncertainty'):.2f} | "
             f"{f('start_t_err_m'):.2f} | {f('final_t_err_m'):.2f} | {f('final_distance_to_map_m'):.2f} | "
@@ -244,8 +246,6 @@ def main(cfg: DemoConfig) -> Path:
     fig.savefig(out / "uncertainty_traces.png", dpi=110)
     plt.close(fig)
     if frames:
-        import cv2
-
         strip = np.concatenate(frames[:6], axis=0)
         tmp = out / "episode_strip.tmp.png"
         cv2.imwrite(str(tmp), cv2.cvtColor(strip, cv2.COLOR_RGB2BGR))
