@@ -6,8 +6,8 @@ linear. For the decoder, whose input is concat(image feature, z), the image part
 and of the skip projection is affine in the feature alone: :meth:`precompute` evaluates it once
 per image and :meth:`forward_cached` reuses it for every z (the scoring hot path).
 
-Without autograd (sampling and scoring), :meth:`forward_cached` runs the rows in blocks of
-``ROW_BLOCK``: one block's activations (``ROW_BLOCK x hidden`` floats) stay in the L2 cache through
+Without autograd (sampling and scoring), :meth:`forward_cached` runs the rows in blocks of about
+``ROW_BLOCK_BYTES`` per activation: one block's activations (rows x hidden floats) stay in the L2 cache through
 every layer, so the bias, LeakyReLU and skip additions (memory-bound when the whole (B * S, hidden)
 tensor goes through RAM once per operation) run from cache and in place; only the GEMMs remain.
 Each row's arithmetic is the same as on the autograd path (same weights, same GEMM per row).
@@ -19,11 +19,11 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-__all__ = ["ResidualMLP", "ROW_BLOCK"]
+__all__ = ["ResidualMLP", "ROW_BLOCK_BYTES"]
 
-ROW_BLOCK = 512
-"""Rows per block of the no-grad :meth:`ResidualMLP.forward_cached` (512 x 256 floats = 512 KB per
-activation buffer: two buffers and the weights fit a 2 MB L2 cache)."""
+ROW_BLOCK_BYTES = 2**20
+"""Bytes of one activation block of the no-grad :meth:`ResidualMLP.forward_cached`: 1 MiB (1024 rows of
+256 floats; measured on a 2 MB-L2 Xeon: 1024-2048 rows within 2 % of each other, 256 rows 5 % slower)."""
 
 
 class ResidualMLP(nn.Module):
@@ -113,7 +113,8 @@ class ResidualMLP(nn.Module):
         ws_z = self.skip.weight[:, -dz:].t() if s0 is not None else None
         hidden = [(layer.weight.t(), layer.bias) for layer in self.layers[1:]]
         out = torch.empty(B * S, self.out_dim, dtype=a0.dtype, device=a0.device)
-        block = min(ROW_BLOCK, B * S)
+        block = max(128, min(4096, ROW_BLOCK_BYTES // (H * a0.element_size())))
+        block = min(block, B * S) if a0.device.type == "cpu" else B * S  # a GPU wants one large launch
         bufs = [torch.empty(block, H, dtype=a0.dtype, device=a0.device) for _ in range(2)]
         skip_buf = torch.empty(block, H, dtype=a0.dtype, device=a0.device) if s0 is not None else None
         for r0 in range(0, B * S, block):
