@@ -8,12 +8,15 @@ import weakref
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from gymnasium.utils.env_checker import check_env
 
 import envs  # noqa: F401  (registers CVAEReloc-v0)
 from envs.cvae_reloc import CVAERelocEnv
 from envs.rendering import PANEL
+from envs.starts import DEFAULT_START_FAMILIES
 from reloc.checkpoint import CheckpointError
+from synth_scenes import OOD_FAMILIES
 
 # Gymnasium's checker warns about these, by design of this env (documented allow-list):
 #  - none at present; keep the list explicit so that a new warning fails the test.
@@ -99,9 +102,6 @@ def test_reset_options_place_the_camera(make_env):
 
 def test_default_start_draws_offset_families_of_synth_scenes(make_env):
     """The default OOD start uses synth_scenes' OOD families of kind offset, at non-zero levels."""
-    from envs.starts import DEFAULT_START_FAMILIES
-    from synth_scenes import OOD_FAMILIES
-
     assert DEFAULT_START_FAMILIES == tuple(n for n, f in OOD_FAMILIES.items() if f.kind == "offset")
     env = make_env()
     far = 0
@@ -184,8 +184,6 @@ class _Evil:
 
 
 def test_checkpoint_with_pickled_code_is_refused_without_running_it(tmp_path):
-    import torch
-
     marker = tmp_path / "code_ran"
     path = tmp_path / "evil.pt"
     torch.save({"format": "cvae-reloc-checkpoint", "format_version": 1, "payload": _Evil(marker)}, path)

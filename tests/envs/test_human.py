@@ -51,7 +51,7 @@ def test_human_mode_shows_the_rgb_frame_in_a_window(tiny_kwargs):
 
 def test_keyboard_teleoperation_with_gymnasium_play(tiny_kwargs):
     pygame = pytest.importorskip("pygame")
-    from gymnasium.utils.play import play
+    from gymnasium.utils.play import play  # noqa: PLC0415  (imports pygame, optional: skipped above without it)
 
     env = gym.make("CVAEReloc-v0", render_mode="rgb_array", continuous=True, **tiny_kwargs)
     keys = env.unwrapped.get_keys_to_action()

@@ -10,9 +10,10 @@ import torch
 
 from envs.cvae_reloc import CVAERelocEnv
 from envs.rewards import REWARDS, register_reward
+from envs.vector import CVAERelocVectorEnv
 from reloc.runtime import num_threads
 
-sb3 = pytest.importorskip("stable_baselines3")
+sb3 = pytest.importorskip("stable_baselines3")  # optional (the test extra): the rest of the module needs it
 from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.env_checker import check_env as sb3_check_env  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
@@ -72,8 +73,6 @@ def test_adapter_matches_dummy_vec_env_of_single_envs(tiny_kwargs):
 
 
 def test_adapter_needs_same_step_autoreset(tiny_kwargs):
-    from envs.vector import CVAERelocVectorEnv
-
     with pytest.raises(ValueError, match="autoreset_mode=SAME_STEP"):
         SB3VecEnv(CVAERelocVectorEnv(2, **tiny_kwargs))
 
