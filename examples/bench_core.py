@@ -16,14 +16,15 @@ import time
 
 import torch
 
+from reloc import CVAE, get_preset
+from reloc.geometry import se3_exp
+from reloc.noise import se3_residual
+from reloc.rng import randn
+from reloc.runtime import set_threads
+from reloc.training import train_model
+
 
 def main(preset: str = "cpu", iterations: int = 200, images: int = 64, image_size: int | None = None) -> dict:
-    from reloc import CVAE, get_preset
-    from reloc.geometry import se3_exp
-    from reloc.model import randn
-    from reloc.noise import se3_residual
-    from reloc.train import set_threads, train_cvae
-
     set_threads()
     p = get_preset(preset)
     mcfg = p.model if image_size is None else p.model.replace(image_size=image_size, resize_shorter=image_size)
@@ -32,7 +33,7 @@ def main(preset: str = "cpu", iterations: int = 200, images: int = 64, image_siz
     N = 1000
     poses = se3_exp(torch.randn(N, 6, generator=torch.Generator().manual_seed(0)) * 0.5)
     raw = torch.randn(N, model.feature_dim, generator=torch.Generator().manual_seed(1))
-    res = train_cvae(
+    res = train_model(
         model, poses, raw_features=raw, cfg=p.train.replace(iterations=iterations, log_every=iterations), progress=False
     )
     out = {

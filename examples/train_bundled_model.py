@@ -2,19 +2,18 @@
 
     python examples/train_bundled_model.py [--out envs/assets] [--seed 0]
 
-Renders the mapped trajectory of the default corridor, trains the ``cpu`` preset CVAE on frozen,
-seeded, randomly initialised ResNet-18 features (the backbone is rebuilt from its seed, not
-stored), calibrates the "confident" uncertainty level on held-out mapped-trajectory views and
-records config, seeds, timings and diagnostics in the JSON next to the checkpoint.
+Renders the mapped trajectory of the default corridor, trains the ``cpu`` preset CVAE on the frozen
+backbone's features (the ImageNet EfficientNet-Lite0 of its package: the backbone is rebuilt from the
+installed weights, not stored, so the file stays a few MB), calibrates the "confident" uncertainty
+level on held-out mapped-trajectory views and records config, seeds, timings and diagnostics in the
+JSON next to the checkpoint.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import logging
-import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -22,6 +21,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
+from reloc import CVAE, get_preset
+from reloc.io import atomic_write_json, check_output_dir
+from reloc.runtime import extract_features, set_threads
+from reloc.training import train_model
+from synth_scenes import get_renderer, make_scene
 
 logger = logging.getLogger("train_bundled_model")
 
@@ -44,10 +49,7 @@ class BundleConfig:
 
 
 def main(cfg: BundleConfig) -> Path:
-    from reloc import CVAE, get_preset
-    from reloc.train import extract_features, set_threads, train_cvae
-    from synth_scenes import get_renderer, make_scene
-
+    out = check_output_dir(cfg.out, "bundle folder")
     set_threads()
     t0 = time.perf_counter()
     scene = make_scene(cfg.family, seed=cfg.scene_seed, lighting=cfg.lighting, **cfg.scene_params)
@@ -61,10 +63,11 @@ def main(cfg: BundleConfig) -> Path:
     preset = get_preset(cfg.preset)
     tcfg = preset.train.replace(seed=cfg.seed, **cfg.train_overrides)
     mcfg = preset.model.replace(image_size=cfg.image_size, resize_shorter=cfg.image_size)
-    torch.manual_seed(cfg.seed)
-    model = CVAE(mcfg)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(cfg.seed)
+        model = CVAE(mcfg)
     raw = extract_features(model, train_img)
-    result = train_cvae(model, torch.as_tensor(train_T), raw_features=raw, cfg=tcfg, progress=True)
+    result = train_model(model, torch.as_tensor(train_T), raw_features=raw, cfg=tcfg, progress=True)
     g = torch.Generator().manual_seed(cfg.seed + 1000)
     u = -model.epistemic_score(features=model.features(calib_img, batch_size=64), n=32, m=32, generator=g).numpy()
     reference = {
@@ -99,17 +102,15 @@ def main(cfg: BundleConfig) -> Path:
         "train_seconds": result.seconds,
         "torch": str(torch.__version__),
     }
-    out = Path(cfg.out)
-    ckpt = model.save(out / f"{cfg.name}.pt", meta=record)
-    tmp = out / f"{cfg.name}.json.tmp"
-    tmp.write_text(json.dumps(record, indent=1))
-    os.replace(tmp, out / f"{cfg.name}.json")
+    ckpt = model.save(out / f"{cfg.name}.pt", meta={**record, "method": "cvae"})
+    atomic_write_json(out / f"{cfg.name}.json", record)
     logger.info(
-        "bundled model: %s (%.0f s total, KL %.2f, z-sens %.2f m)",
+        "bundled model: %s (%.0f s total, KL %.2f, z-sens %.2f m, %.1f MB)",
         ckpt,
         time.perf_counter() - t0,
         result.final["kl"],
         result.final["z_sensitivity_m"],
+        ckpt.stat().st_size / 1e6,
     )
     return ckpt
 

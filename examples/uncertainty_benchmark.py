@@ -1,6 +1,6 @@
 """The uncertainty benchmark (issue: do the paper's claims hold?). Thin wrapper over reloc.benchmark.
 
-    python examples/uncertainty_benchmark.py            # full: 4 families x 5 seeds x 4 methods
+    python examples/uncertainty_benchmark.py --backbones random pretrained   # the full comparison (docs/benchmark.md)
     python examples/uncertainty_benchmark.py --quick    # one seed, one family (CI)
 
 Also: ``reloc benchmark [--quick]``. Writes results.json, tables.md and numbing.png to --out.

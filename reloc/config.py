@@ -1,8 +1,10 @@
 """Model and training configurations (frozen, validated dataclasses) and named presets.
 
-``paper`` reproduces every number METHOD.md gives; ``cpu`` trains in minutes on a 2-core laptop CPU
-(frozen, seeded, randomly initialised ResNet-18 at 128 px, cached features, smaller MLPs); ``tiny``
-is for unit tests. Choices the paper does not make are marked [ours] and exposed as options.
+``paper`` reproduces every number METHOD.md gives (ImageNet ResNet-18; ``paper-lite`` the same with the
+offline EfficientNet-Lite0); ``cpu`` trains in minutes on a 2-core laptop CPU (frozen ImageNet
+EfficientNet-Lite0 at 128 px, cached features, smaller MLPs; chosen from the benchmark's across-seed
+results, docs/benchmark.md); ``cpu-random`` is ``cpu`` with the seeded random ResNet-18 used before;
+``tiny`` is for unit tests. Choices the paper does not make are marked [ours] and exposed as options.
 """
 
 from __future__ import annotations
@@ -337,6 +339,33 @@ PRESETS: dict[str, Preset] = {
         "this package (offline) instead of ResNet-18's; everything else as 'paper'",
     ),
     "cpu": Preset(
+        ModelConfig(
+            backbone="efficientnet_lite0",
+            pretrained=True,
+            freeze_backbone=True,
+            image_size=128,
+            resize_shorter=128,
+            hidden_dim=256,
+            encoder_hidden_dim=256,
+        ),
+        TrainConfig(
+            iterations=2000,
+            batch_size=64,
+            lr=1e-3,
+            mc_samples=8,
+            kl_warmup_iters=0,
+            kl_ramp_iters=600,
+            free_bits=2.0,
+            lr_schedule="cosine",
+            grad_clip=10.0,
+            augment=False,
+            cache_features=True,
+            log_every=250,
+        ),
+        "2-core CPU: frozen ImageNet EfficientNet-Lite0 (offline weights) at 128 px with cached features, "
+        "MLPs 5x256, K=8, AdamW 1e-3 cosine, 2000 iterations, free bits 2 nats (see README for why)",
+    ),
+    "cpu-random": Preset(
         ModelConfig(freeze_backbone=True, image_size=128, resize_shorter=128, hidden_dim=256, encoder_hidden_dim=256),
         TrainConfig(
             iterations=2000,
@@ -352,8 +381,8 @@ PRESETS: dict[str, Preset] = {
             cache_features=True,
             log_every=250,
         ),
-        "2-core CPU: frozen seeded random ResNet-18 at 128 px with cached features, MLPs 5x256, "
-        "K=8, AdamW 1e-3 cosine, 2000 iterations, free bits 2 nats (see README for why)",
+        "the cpu preset with the frozen, seeded, randomly initialised ResNet-18 of every number before "
+        "version 0.2 (no pretrained weights)",
     ),
     "tiny": Preset(
         ModelConfig(

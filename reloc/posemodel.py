@@ -99,7 +99,9 @@ class PoseModel(nn.Module):
         self.init_kwargs: dict[str, Any] = {}
         if backbone is not None and not config.freeze_backbone:
             raise ValueError("only a frozen backbone can be shared between models")
-        self.backbone = backbone or build_backbone(config.backbone, pretrained=config.pretrained, seed=config.backbone_seed)
+        self.backbone = backbone or build_backbone(
+            config.backbone, pretrained=config.pretrained, seed=config.backbone_seed
+        )
         self.backbone.to(memory_format=torch.channels_last)  # ~15 % faster convolutions on CPU
         self.feature_dim = feat_dim = self.backbone.feature_dim
         if config.freeze_backbone:

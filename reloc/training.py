@@ -207,7 +207,11 @@ def train_model(
             return feats_all[k.to(device), idx.to(device)], True
         batch = take_rows(images, idx)
         c = model.config
-        x = augment_batch(batch, c.image_size, c.resize_shorter, device, gen_cpu) if cfg.augment else model.preprocess(batch)
+        x = (
+            augment_batch(batch, c.image_size, c.resize_shorter, device, gen_cpu)
+            if cfg.augment
+            else model.preprocess(batch)
+        )
         return model.training_input(x, gen_dev), False
 
     dist = _Distributed.current()

@@ -22,10 +22,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm.auto import tqdm
 
-from reloc.benchmark.cell import run_cell
 from reloc.benchmark.config import BenchmarkConfig
+from reloc.benchmark.executors import Job, LocalExecutor, RayExecutor
 from reloc.benchmark.tables import axis_kinds, distinguishable_auroc, mean_std
 from reloc.io import atomic_write_json, atomic_write_text, check_output_dir
 from reloc.runtime import set_threads
@@ -86,9 +85,15 @@ VARIANTS: dict[str, Variant] = {
         Variant("pretrained, 224 px", methods=("cvae", "bpn"), benchmark={**PRETRAINED, "image_size": 224}),
         Variant("pretrained, free bits 0 (the paper's model)", train={"free_bits": 0.0}, benchmark=PRETRAINED_MAIN),
         Variant("pretrained, free bits 2", benchmark=PRETRAINED_MAIN),
-        Variant("pretrained, fine-tuned last 2 stages", model={"freeze_backbone": False, "trainable_backbone_stages": 2},
-                train={"cache_features": False}, benchmark=PRETRAINED_MAIN),
-        Variant("pretrained, CVAE ensemble of 4 (decomposition)", methods=("cvae-ensemble",), benchmark=PRETRAINED_MAIN),
+        Variant(
+            "pretrained, fine-tuned last 2 stages",
+            model={"freeze_backbone": False, "trainable_backbone_stages": 2},
+            train={"cache_features": False},
+            benchmark=PRETRAINED_MAIN,
+        ),
+        Variant(
+            "pretrained, CVAE ensemble of 4 (decomposition)", methods=("cvae-ensemble",), benchmark=PRETRAINED_MAIN
+        ),
     )
 }
 
@@ -175,27 +180,37 @@ def _row(name: str, cells: list[dict], method: str, threshold: float) -> str:
     )
 
 
-def main(cfg: AblationConfig) -> Path:
-    """Run every (variant, seed) not yet done and write ``ablation.json`` / ``ablation.md``."""
+def main(cfg: AblationConfig, executor: LocalExecutor | RayExecutor | None = None) -> Path:
+    """Run every (variant, seed) not yet done (in this process or on ``executor``) and write
+    ``ablation.json`` / ``ablation.md``."""
     out = check_output_dir(cfg.out, "ablation output folder")
-    set_threads()
+    executor = executor or LocalExecutor()
+    if executor.name == "local":
+        set_threads()
     t0 = time.perf_counter()
     variants = select_variants(cfg.variants, cfg.group)
-    results: dict[str, list[dict]] = {}
-    jobs = [(v, s) for v in variants for s in cfg.seeds]
-    for v, seed in tqdm(jobs, desc="ablation", disable=not cfg.progress):
+    cells: dict[str, dict] = {}
+    jobs = []
+    for v in variants:
         vcfg = variant_config(cfg.base, v, out)
-        path = out / "cells" / f"{v.slug}_s{seed}.json"
-        cell = None
-        if cfg.resume and path.is_file():
-            loaded = json.loads(path.read_text(encoding="utf-8"))
-            cell = loaded if loaded.get("config_digest") == vcfg.cell_digest() else None
-        if cell is None:
-            cell = {k: val for k, val in run_cell(vcfg, v.family, seed).items() if not k.startswith("_")}
-            atomic_write_json(path, cell)
-        results.setdefault(v.name, []).append(cell)
+        for seed in cfg.seeds:
+            key = f"{v.slug}_s{seed}"
+            path = out / "cells" / f"{key}.json"
+            if cfg.resume and path.is_file():
+                loaded = json.loads(path.read_text(encoding="utf-8"))
+                if loaded.get("config_digest") == vcfg.cell_digest():
+                    cells[key] = loaded
+                    continue
+            jobs.append(Job(key, vcfg, v.family, seed))
+
+    def write(job: Job, cell: dict) -> None:
+        atomic_write_json(out / "cells" / f"{job.key}.json", cell)
+        cells[job.key] = cell
         first = next(iter(cell["methods"].values()))
-        logger.info("%s seed %d: AUROC pooled %s", v.name, seed, first["overall"].get("auroc_ood"))
+        logger.info("%s: AUROC pooled %s", job.key, first["overall"].get("auroc_ood"))
+
+    executor.run(jobs, write, progress=cfg.progress)
+    results = {v.name: [cells[f"{v.slug}_s{s}"] for s in cfg.seeds] for v in variants}
     wall = time.perf_counter() - t0
     base = cfg.base
     lines = [

@@ -188,7 +188,7 @@ def predict_methods(cfg: BenchmarkConfig, cell: Cell, fitted: dict[str, Uncertai
     for name in cfg.methods:  # a method's extra signals (e.g. the ensemble's terms) are reported as name/term
         for key, value in preds[name].extras.items():
             if key.startswith(SIGNAL_PREFIX):
-                preds[f"{name}/{key[len(SIGNAL_PREFIX):]}"] = preds[name].with_uncertainty(value)
+                preds[f"{name}/{key[len(SIGNAL_PREFIX) :]}"] = preds[name].with_uncertainty(value)
     return preds
 
 

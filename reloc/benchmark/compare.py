@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from reloc.benchmark.config import BenchmarkConfig
+from reloc.benchmark.executors import LocalExecutor, RayExecutor
 from reloc.benchmark.run import main as run_benchmark
 from reloc.benchmark.tables import mean_std
 from reloc.io import atomic_write_json, atomic_write_text, check_output_dir
@@ -46,7 +47,9 @@ _COLUMNS = (
 def comparison_table(summaries: dict[str, dict]) -> str:
     """Markdown: one row per (family, method), for each column the backbones' values separated by ' | '."""
     labels = list(summaries)
-    header = "| family | method | " + " | ".join(f"{title} ({label})" for _, title in _COLUMNS for label in labels) + " |"
+    header = (
+        "| family | method | " + " | ".join(f"{title} ({label})" for _, title in _COLUMNS for label in labels) + " |"
+    )
     lines = [header, "|" + "---|" * (2 + len(_COLUMNS) * len(labels))]
     first = summaries[labels[0]]["families"]
     for family, methods in first.items():
@@ -60,7 +63,9 @@ def comparison_table(summaries: dict[str, dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def compare_backbones(base: BenchmarkConfig, labels: Sequence[str]) -> Path:
+def compare_backbones(
+    base: BenchmarkConfig, labels: Sequence[str], executor: LocalExecutor | RayExecutor | None = None
+) -> Path:
     """Run ``base`` once per backbone label into ``base.out/<label>`` and write the comparison."""
     unknown = sorted(set(labels) - set(BACKBONE_VARIANTS))
     if unknown:
@@ -71,7 +76,7 @@ def compare_backbones(base: BenchmarkConfig, labels: Sequence[str]) -> Path:
     summaries: dict[str, dict] = {}
     for label in labels:
         cfg = base.replace(out=str(out / label), **BACKBONE_VARIANTS[label])
-        path = run_benchmark(cfg)
+        path = run_benchmark(cfg, executor)
         summaries[label] = json.loads((path / "results.json").read_text(encoding="utf-8"))["summary"]
     text = (
         f"# Backbones side by side ({', '.join(labels)})\n\nSame data, methods, seeds and training; only the frozen "
@@ -79,6 +84,8 @@ def compare_backbones(base: BenchmarkConfig, labels: Sequence[str]) -> Path:
         f"{', '.join(f'{label}/tables.md' for label in labels)}.\n\n" + comparison_table(summaries)
     )
     atomic_write_text(out / "comparison.md", text)
-    atomic_write_json(out / "comparison.json", {"labels": list(labels), "variants": {k: BACKBONE_VARIANTS[k] for k in labels},
-                                                "summaries": summaries})
+    atomic_write_json(
+        out / "comparison.json",
+        {"labels": list(labels), "variants": {k: BACKBONE_VARIANTS[k] for k in labels}, "summaries": summaries},
+    )
     return out

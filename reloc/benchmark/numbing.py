@@ -54,8 +54,11 @@ def _max_lateral(cell: Cell) -> float:
     return best
 
 
-def numbing_experiment(cfg: BenchmarkConfig, cell: Cell, fitted: dict[str, UncertaintyMethod], out: Path) -> dict:
-    """Run the sweeps on ``cell`` with its fitted model methods; writes ``out/numbing.png``."""
+def numbing_experiment(
+    cfg: BenchmarkConfig, cell: Cell, fitted: dict[str, UncertaintyMethod], out: Path | None
+) -> dict:
+    """Run the sweeps on ``cell`` with its fitted model methods; writes ``out/numbing.png`` (not with
+    ``out=None``: a distributed worker returns the result and the driver plots it)."""
     scene = cell.scene
     renderer = get_renderer(cfg.image_size, cfg.image_size)
     rng = np.random.default_rng(12345)
@@ -116,7 +119,8 @@ def numbing_experiment(cfg: BenchmarkConfig, cell: Cell, fitted: dict[str, Uncer
                 "n": len(u_all),
             }
         result[axis] = {"distance": dist_axis, "distance_unit": family.distance_unit, "methods": summary}
-    plot_numbing(result, out / "numbing.png")
+    if out is not None:
+        plot_numbing(result, out / "numbing.png")
     return result
 
 

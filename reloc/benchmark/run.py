@@ -2,7 +2,8 @@
 
     out = main(BenchmarkConfig.named("quick"))      # -> out/results.json, out/tables.md, out/cells/*.json
 
-Each cell's result is written atomically to ``out/cells/<family>_s<seed>.json`` as soon as it is done;
+Cells run in this process or as Ray tasks (:mod:`reloc.benchmark.executors`). Each cell's result is
+written atomically by the driver to ``out/cells/<family>_s<seed>.json`` as soon as it is done;
 a rerun with the same configuration skips finished cells (``resume``), so an interrupted run resumes
 where it stopped. The merge (:func:`merge`) reads the cells in the configuration's order, whatever
 order they finished in, so the results do not depend on how they were executed.
@@ -17,11 +18,10 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from tqdm.auto import tqdm
 
-from reloc.benchmark.cell import run_cell
 from reloc.benchmark.config import BenchmarkConfig
-from reloc.benchmark.numbing import numbing_experiment, numbing_table
+from reloc.benchmark.executors import Job, LocalExecutor, RayExecutor
+from reloc.benchmark.numbing import numbing_table, plot_numbing
 from reloc.benchmark.tables import format_tables, summarize
 from reloc.io import atomic_write_json, atomic_write_text, check_output_dir
 from reloc.runtime import set_threads
@@ -92,24 +92,28 @@ def merge(cfg: BenchmarkConfig, wall_seconds: float | None = None) -> Path:
     return out
 
 
-def main(cfg: BenchmarkConfig) -> Path:
-    """Run the pending cells in this process (one after another), the numbing experiment on the first
+def main(cfg: BenchmarkConfig, executor: LocalExecutor | RayExecutor | None = None) -> Path:
+    """Run the pending cells (in this process, or on ``executor``), the numbing experiment with the first
     family and seed, and merge. -> the output folder."""
     out = check_output_dir(cfg.out, "benchmark output folder")
-    set_threads()
+    executor = executor or LocalExecutor()
+    if executor.name == "local":
+        set_threads()
     t0 = time.perf_counter()
     todo = pending_cells(cfg)
     first = (cfg.families[0], cfg.seeds[0])
     need_numbing = cfg.numbing and not (out / "numbing.json").is_file()
     if need_numbing and first not in todo:
         todo.insert(0, first)
-    logger.info("benchmark: %d of %d cells to run", len(todo), len(cfg.families) * len(cfg.seeds))
-    for family, seed in tqdm(todo, desc="benchmark cells", disable=not cfg.progress):
-        with_numbing = need_numbing and (family, seed) == first
-        cell = run_cell(cfg, family, seed, return_fitted=with_numbing)
-        if with_numbing:
-            numbing = numbing_experiment(cfg, cell["_cell"], cell["_fitted"], out)
+    logger.info("benchmark: %d of %d cells to run (%s)", len(todo), len(cfg.families) * len(cfg.seeds), executor.name)
+    jobs = [Job(f"{f}_s{s}", cfg, f, s, numbing=need_numbing and (f, s) == first) for f, s in todo]
+
+    def write(job: Job, cell: dict) -> None:
+        if "_numbing" in cell:
+            numbing = cell.pop("_numbing")
+            plot_numbing(numbing, out / "numbing.png")
             atomic_write_json(out / "numbing.json", numbing)
-            need_numbing = False
-        atomic_write_json(cell_path(out, family, seed), _strip(cell))
+        atomic_write_json(cell_path(out, job.family, job.seed), _strip(cell))
+
+    executor.run(jobs, write, progress=cfg.progress)
     return merge(cfg, time.perf_counter() - t0)

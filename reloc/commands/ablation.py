@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from reloc.benchmark.ablation import GROUPS, VARIANTS, AblationConfig, main
+from reloc.commands.benchmark import add_executor_arguments, executor_from_args
 
 HELP = "the CVAE ablation: one option changed at a time, across seeds"
 
@@ -18,6 +19,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="outputs/ablation")
     p.add_argument("--no-resume", action="store_true")
     p.add_argument("--progress", action="store_true")
+    add_executor_arguments(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -29,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
         resume=not args.no_resume,
         progress=args.progress,
     )
-    out = main(cfg)
+    out = main(cfg, executor_from_args(args))
     print((out / "ablation.md").read_text(encoding="utf-8"))
     print(out / "ablation.json")
     return 0

@@ -15,13 +15,25 @@ import argparse
 
 from reloc.benchmark import BENCHMARK_PRESETS, BenchmarkConfig, main, real
 from reloc.benchmark.compare import BACKBONE_VARIANTS, compare_backbones
+from reloc.benchmark.executors import EXECUTORS, make_executor
 from reloc.commands.evaluate import method_options
 from reloc.config import parse_key_values
 from reloc.datasets import dataset_kinds
 
 HELP = "the uncertainty benchmark (CVAE vs baselines on synthetic scenes or a real dataset, across seeds)"
 
-SYNTHETIC_ONLY = ("quick", "preset", "families", "free_bits", "no_numbing", "backbones", "backbone", "pretrained")
+SYNTHETIC_ONLY = (
+    "quick",
+    "preset",
+    "families",
+    "free_bits",
+    "no_numbing",
+    "backbones",
+    "backbone",
+    "pretrained",
+    "address",
+    "gpus_per_cell",
+)
 REAL_ONLY = ("root", "scenes", "dataset_option", "model_preset", "samples", "max_train_frames")
 REAL_ONLY += ("max_test_frames", "numbing_threshold")
 
@@ -39,11 +51,17 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-numbing", action="store_true", help="skip the numbing sweeps")
     p.add_argument("--no-resume", action="store_true", help="rerun cells that are already written")
     p.add_argument("--progress", action="store_true", help="progress bars")
+    add_executor_arguments(p)
     p.add_argument("--image-size", type=int, help="render / model input size in px (synthetic default 64)")
     p.add_argument("--backbone", help="frozen backbone of every method (default: the preset's)")
     p.add_argument("--pretrained", action="store_true", help="ImageNet weights for --backbone")
-    p.add_argument("--backbones", nargs="+", choices=sorted(BACKBONE_VARIANTS), metavar="LABEL",
-                   help=f"run once per backbone and compare side by side ({', '.join(BACKBONE_VARIANTS)})")
+    p.add_argument(
+        "--backbones",
+        nargs="+",
+        choices=sorted(BACKBONE_VARIANTS),
+        metavar="LABEL",
+        help=f"run once per backbone and compare side by side ({', '.join(BACKBONE_VARIANTS)})",
+    )
     g = p.add_argument_group("real-data mode (instead of the synthetic families; docs/datasets.md)")
     g.add_argument("--dataset", choices=dataset_kinds(), metavar="KIND", help=", ".join(dataset_kinds()))
     g.add_argument("--root", metavar="R", help="dataset root folder")
@@ -56,6 +74,18 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     g.add_argument("--max-train-frames", type=int, help="evenly spaced subset of the train split")
     g.add_argument("--max-test-frames", type=int, help="evenly spaced subset of the test split")
     g.add_argument("--numbing-threshold", type=float, metavar="M", help="default: 0.5 (7scenes), 5 (cambridge)")
+
+
+def add_executor_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("where the cells run (README, 'Scaling out')")
+    g.add_argument("--executor", choices=EXECUTORS, default="local", help="local (default) or ray: one task per cell")
+    g.add_argument("--address", help="Ray cluster: auto or HOST:PORT (default: start a local Ray instance)")
+    g.add_argument("--retries", type=int, default=2, help="Ray: retries of a cell whose worker died (default 2)")
+    g.add_argument("--gpus-per-cell", type=float, help="Ray: GPUs each cell asks for (default 0)")
+
+
+def executor_from_args(args: argparse.Namespace):
+    return make_executor(args.executor, address=args.address, retries=args.retries, gpus_per_cell=args.gpus_per_cell)
 
 
 def config_from_args(args: argparse.Namespace) -> BenchmarkConfig:
@@ -140,11 +170,11 @@ def run(args: argparse.Namespace) -> int:
     if args.backbones:
         if args.backbone or args.pretrained:
             raise ValueError("--backbones runs its own backbones: leave out --backbone/--pretrained")
-        out = compare_backbones(cfg, args.backbones)
+        out = compare_backbones(cfg, args.backbones, executor=executor_from_args(args))
         print((out / "comparison.md").read_text(encoding="utf-8"))
         print(out / "comparison.json")
         return 0
-    out = main(cfg)
+    out = main(cfg, executor_from_args(args))
     print((out / "tables.md").read_text(encoding="utf-8"))
     print(out / "results.json")
     return 0

@@ -66,10 +66,14 @@ class CVAEEnsembleModel(PoseModel):
         feats = [mem.normalize_features(features) for mem in self.members]
         samples = [mem.sample_poses(features=f, n=n, generator=generator) for mem, f in zip(self.members, feats)]
         # ll[j, k]: member j's log-likelihood of member k's samples, (B, n)
-        ll = torch.stack([
-            torch.stack([mem.log_likelihood(s, m=m, features=f, generator=generator, max_rows=max_rows) for s in samples])
-            for mem, f in zip(self.members, feats)
-        ])  # (K_j, K_k, B, n)
+        ll = torch.stack(
+            [
+                torch.stack(
+                    [mem.log_likelihood(s, m=m, features=f, generator=generator, max_rows=max_rows) for s in samples]
+                )
+                for mem, f in zip(self.members, feats)
+            ]
+        )  # (K_j, K_k, B, n)
         own = torch.stack([ll[k, k] for k in range(K)])  # (K, B, n)
         log_mix = torch.logsumexp(ll, dim=0) - math.log(K)  # (K_k, B, n): log p_bar of member k's samples
         total = -log_mix.mean(-1).mean(0)
@@ -86,8 +90,16 @@ class CVAEEnsemble(UncertaintyMethod):
     model_class = CVAEEnsembleModel
     sampling = True
 
-    def __init__(self, *, members: int = 4, n: int = 32, m: int = 32, uncertainty: str = "epistemic",
-                 max_rows: int = 65536, batch_size: int = 32) -> None:
+    def __init__(
+        self,
+        *,
+        members: int = 4,
+        n: int = 32,
+        m: int = 32,
+        uncertainty: str = "epistemic",
+        max_rows: int = 65536,
+        batch_size: int = 32,
+    ) -> None:
         super().__init__(batch_size=batch_size)
         if isinstance(members, bool) or not isinstance(members, int) or members < 2:
             raise ValueError(f"members must be an integer >= 2, got {members!r}")
@@ -101,9 +113,17 @@ class CVAEEnsemble(UncertaintyMethod):
     def model_kwargs(self) -> dict[str, Any]:
         return {"members": self.members}
 
-    def fit(self, images: Any, world_from_cam: Any, *, raw_features: torch.Tensor | None = None,
-            train_cfg: TrainConfig | None = None, model_cfg: ModelConfig | None = None, progress: bool = False,
-            device: str | torch.device | None = None) -> TrainResult:
+    def fit(
+        self,
+        images: Any,
+        world_from_cam: Any,
+        *,
+        raw_features: torch.Tensor | None = None,
+        train_cfg: TrainConfig | None = None,
+        model_cfg: ModelConfig | None = None,
+        progress: bool = False,
+        device: str | torch.device | None = None,
+    ) -> TrainResult:
         """Train each member on the same data with its own seed; the frozen backbone's features are
         computed once (or taken from ``raw_features``)."""
         model_cfg = model_cfg or ModelConfig(freeze_backbone=True)
@@ -127,7 +147,9 @@ class CVAEEnsemble(UncertaintyMethod):
                 torch.manual_seed(seed)
                 member = CVAE(model_cfg, backbone=self.model.backbone)
             self.model.members[k] = member.to(self.model.device)
-            r = train_model(member, poses, raw_features=raw_features, cfg=train_cfg.replace(seed=seed), progress=progress)
+            r = train_model(
+                member, poses, raw_features=raw_features, cfg=train_cfg.replace(seed=seed), progress=progress
+            )
             result.history += [{**h, "member": k} for h in r.history]
             result.seconds += r.seconds
             result.feature_seconds += r.feature_seconds

@@ -5,6 +5,7 @@ import json
 import pytest
 
 from reloc.benchmark import main, run_cell
+from reloc.benchmark import executors
 from reloc.benchmark import run as run_module
 from reloc.methods.base import Prediction, UncertaintyMethod
 from reloc.registry import register_method, unregister_method
@@ -66,7 +67,7 @@ def test_cells_are_written_and_a_rerun_resumes(tiny_benchmark, monkeypatch):
     def fail(*args, **kwargs):
         raise AssertionError("a finished cell was run again")
 
-    monkeypatch.setattr(run_module, "run_cell", fail)
+    monkeypatch.setattr(executors, "run_cell", fail)
     again = json.loads((main(cfg) / "results.json").read_text())
     assert again["cells"] == first["cells"]
     # another configuration does not reuse the cells
