@@ -17,7 +17,10 @@ from reloc.model import CVAE
 from reloc.regressor import PoseRegressor
 from reloc.training import TrainResult, train_model
 
-pytestmark = [pytest.mark.usefixtures("one_thread"), pytest.mark.filterwarnings("ignore::reloc.diagnostics.LatentCollapseWarning")]
+pytestmark = [
+    pytest.mark.usefixtures("one_thread"),
+    pytest.mark.filterwarnings("ignore::reloc.diagnostics.LatentCollapseWarning"),
+]
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -29,7 +32,9 @@ def test_same_seed_same_run_and_the_history_is_logged(scenes):
     for _ in range(2):
         torch.manual_seed(0)
         model = CVAE(mcfg)
-        runs.append((model, train_model(model, poses, raw_features=feats, cfg=tcfg.replace(log_every=10), progress=False)))
+        runs.append(
+            (model, train_model(model, poses, raw_features=feats, cfg=tcfg.replace(log_every=10), progress=False))
+        )
     (a, ra), (b, rb) = runs
     assert [h["iteration"] for h in ra.history] == [10, 20, 30] and ra.final == ra.history[-1]
     assert json.dumps(ra.history) == json.dumps(rb.history)
@@ -72,15 +77,41 @@ def ddp_data(tmp_path_factory):
     from synth_scenes import GenerateConfig, RenderingUnavailable, generate_dataset
 
     try:
-        return generate_dataset(GenerateConfig(family="corridor", split="train", frames=64, size=32, seed=0,
-                                               out=tmp_path_factory.mktemp("ddp") / "train", progress=False))
+        return generate_dataset(
+            GenerateConfig(
+                family="corridor",
+                split="train",
+                frames=64,
+                size=32,
+                seed=0,
+                out=tmp_path_factory.mktemp("ddp") / "train",
+                progress=False,
+            )
+        )
     except RenderingUnavailable as e:  # pragma: no cover
         pytest.skip(str(e))
 
 
 def _train_args(data: Path, out: Path, method: str, iterations: int) -> list[str]:
-    return ["train", "--data", str(data), "--method", method, "--preset", "tiny", "--iterations", str(iterations),
-            "--train", "log_every=1", "batch_size=32", "--out", str(out), "--no-progress", "--device", "cpu"]
+    return [
+        "train",
+        "--data",
+        str(data),
+        "--method",
+        method,
+        "--preset",
+        "tiny",
+        "--iterations",
+        str(iterations),
+        "--train",
+        "log_every=1",
+        "batch_size=32",
+        "--out",
+        str(out),
+        "--no-progress",
+        "--device",
+        "cpu",
+    ]
 
 
 @pytest.mark.parametrize("method", ["hrapr"])
@@ -89,8 +120,14 @@ def test_torchrun_two_processes_match_one_with_the_same_global_batch(ddp_data, t
     global batch and averaged gradients, must give the single-process loss curve up to float summation
     order; the checkpoint is written once (rank 0) and loads."""
     single = tmp_path / "single.pt"
-    r = subprocess.run([sys.executable, "-m", "reloc.cli", *_train_args(ddp_data, single, method, 25)], cwd=ROOT,
-                       capture_output=True, text=True, timeout=900, env={**os.environ, "CVAE_RELOC_THREADS": "1"})
+    r = subprocess.run(
+        [sys.executable, "-m", "reloc.cli", *_train_args(ddp_data, single, method, 25)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=900,
+        env={**os.environ, "CVAE_RELOC_THREADS": "1"},
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     ddp = tmp_path / "ddp.pt"
     r = _torchrun(_train_args(ddp_data, ddp, method, 25), 2, ROOT)
@@ -103,7 +140,11 @@ def test_torchrun_two_processes_match_one_with_the_same_global_batch(ddp_data, t
 
     loaded = load_method(ddp)
     assert loaded.name == method and sorted(p.name for p in tmp_path.iterdir()) == [
-        "ddp.history.json", "ddp.pt", "single.history.json", "single.pt"]
+        "ddp.history.json",
+        "ddp.pt",
+        "single.history.json",
+        "single.pt",
+    ]
     meta = torch.load(ddp, weights_only=True)["meta"]
     assert meta["distributed"] == {"processes": 2, "backend": "gloo"}
 
@@ -112,8 +153,14 @@ def test_torchrun_two_processes_match_one_with_the_same_global_batch(ddp_data, t
 def test_torchrun_cvae_loss_curve_matches_within_monte_carlo_noise(ddp_data, tmp_path):
     """The CVAE's loss has MC draws (each process its own stream): the curves agree within a tolerance."""
     single, ddp = tmp_path / "s.pt", tmp_path / "d.pt"
-    r = subprocess.run([sys.executable, "-m", "reloc.cli", *_train_args(ddp_data, single, "cvae", 60)], cwd=ROOT,
-                       capture_output=True, text=True, timeout=900, env={**os.environ, "CVAE_RELOC_THREADS": "1"})
+    r = subprocess.run(
+        [sys.executable, "-m", "reloc.cli", *_train_args(ddp_data, single, "cvae", 60)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=900,
+        env={**os.environ, "CVAE_RELOC_THREADS": "1"},
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     r = _torchrun(_train_args(ddp_data, ddp, "cvae", 60), 2, ROOT)
     assert r.returncode == 0, r.stderr[-3000:]

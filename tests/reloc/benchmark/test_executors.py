@@ -22,8 +22,9 @@ def _cells(out):
 
 
 def _comparable(cell):
-    return json.dumps({k: v for k, v in cell.items() if k not in ("seconds", "timings", "training", "attempts")},
-                      sort_keys=True)
+    return json.dumps(
+        {k: v for k, v in cell.items() if k not in ("seconds", "timings", "training", "attempts")}, sort_keys=True
+    )
 
 
 def test_ray_cells_equal_local_cells_and_a_killed_worker_is_retried(tiny_benchmark, tmp_path, monkeypatch, caplog):
@@ -48,7 +49,9 @@ def test_ray_cells_equal_local_cells_and_a_killed_worker_is_retried(tiny_benchma
 def test_a_cell_that_keeps_failing_is_reported_and_the_others_are_kept(tiny_benchmark, tmp_path, monkeypatch):
     cfg = tiny_benchmark(methods=("hrapr",), seeds=(0, 1), out=str(tmp_path / "ray"))
     monkeypatch.setenv(FAULT_ENV, f"kill-once:corridor_s0:{tmp_path / 'marker'}")
-    with pytest.raises(CellsFailed, match=r"1 benchmark cell\(s\) failed: corridor_s0 \(WorkerCrashedError, 1 attempts\)"):
+    with pytest.raises(
+        CellsFailed, match=r"1 benchmark cell\(s\) failed: corridor_s0 \(WorkerCrashedError, 1 attempts\)"
+    ):
         main(cfg, make_executor("ray", retries=0, local_cpus=2))
     assert [p.name for p in (tmp_path / "ray" / "cells").iterdir()] == ["corridor_s1.json"]
     monkeypatch.delenv(FAULT_ENV)

@@ -20,7 +20,7 @@ def _fit(scenes, members=3, iterations=40):
 def test_terms_add_up_and_member_zero_is_the_cvae_of_the_same_seed(scenes):
     ens, feats, poses, mcfg, tcfg = _fit(scenes)
     pred = ens.predict(raw_features=feats[:10], n_samples=9, generator=torch.Generator().manual_seed(0))
-    t = {k[len("signal:"):]: v for k, v in pred.extras.items()}
+    t = {k[len("signal:") :]: v for k, v in pred.extras.items()}
     assert set(t) == {"epistemic", "total", "aleatoric", "paper"}
     torch.testing.assert_close(t["epistemic"], t["total"] - t["aleatoric"])
     assert torch.equal(pred.uncertainty, t["epistemic"]) and pred.samples.shape == (10, 9, 4, 4)
