@@ -4,8 +4,7 @@ import json
 
 import pytest
 
-from reloc.benchmark import main, run_cell
-from reloc.benchmark import executors
+from reloc.benchmark import executors, main, run_cell
 from reloc.benchmark import run as run_module
 from reloc.methods.base import Prediction, UncertaintyMethod
 from reloc.registry import register_method, unregister_method

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from reloc.cli import main as cli_main
-from reloc.stages import evaluate_predictions as cmd
 from reloc.datasets.pose_files import write_pose_file, write_uncertainty_file
+from reloc.stages import evaluate_predictions as cmd
 
 REQUIRED = ("n", "median_translation_m", "median_rotation_deg", "spearman_translation", "spearman_rotation")
 RELEASE = Path(__file__).resolve().parents[3] / ".." / "shared" / "data" / "hrapr_posenet"
