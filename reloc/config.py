@@ -324,6 +324,24 @@ class Preset:
     description: str = ""
 
 
+_CPU_MODEL = ModelConfig(
+    freeze_backbone=True, image_size=128, resize_shorter=128, hidden_dim=256, encoder_hidden_dim=256
+)
+_CPU_TRAIN = TrainConfig(
+    iterations=2000,
+    batch_size=64,
+    lr=1e-3,
+    mc_samples=8,
+    kl_warmup_iters=0,
+    kl_ramp_iters=600,
+    free_bits=2.0,
+    lr_schedule="cosine",
+    grad_clip=10.0,
+    augment=False,
+    cache_features=True,
+    log_every=250,
+)
+
 PRESETS: dict[str, Preset] = {
     "paper": Preset(
         ModelConfig(pretrained=True),
@@ -339,48 +357,14 @@ PRESETS: dict[str, Preset] = {
         "this package (offline) instead of ResNet-18's; everything else as 'paper'",
     ),
     "cpu": Preset(
-        ModelConfig(
-            backbone="efficientnet_lite0",
-            pretrained=True,
-            freeze_backbone=True,
-            image_size=128,
-            resize_shorter=128,
-            hidden_dim=256,
-            encoder_hidden_dim=256,
-        ),
-        TrainConfig(
-            iterations=2000,
-            batch_size=64,
-            lr=1e-3,
-            mc_samples=8,
-            kl_warmup_iters=0,
-            kl_ramp_iters=600,
-            free_bits=2.0,
-            lr_schedule="cosine",
-            grad_clip=10.0,
-            augment=False,
-            cache_features=True,
-            log_every=250,
-        ),
+        _CPU_MODEL.replace(backbone="efficientnet_lite0", pretrained=True),
+        _CPU_TRAIN,
         "2-core CPU: frozen ImageNet EfficientNet-Lite0 (offline weights) at 128 px with cached features, "
         "MLPs 5x256, K=8, AdamW 1e-3 cosine, 2000 iterations, free bits 2 nats (see README for why)",
     ),
     "cpu-random": Preset(
-        ModelConfig(freeze_backbone=True, image_size=128, resize_shorter=128, hidden_dim=256, encoder_hidden_dim=256),
-        TrainConfig(
-            iterations=2000,
-            batch_size=64,
-            lr=1e-3,
-            mc_samples=8,
-            kl_warmup_iters=0,
-            kl_ramp_iters=600,
-            free_bits=2.0,
-            lr_schedule="cosine",
-            grad_clip=10.0,
-            augment=False,
-            cache_features=True,
-            log_every=250,
-        ),
+        _CPU_MODEL,
+        _CPU_TRAIN,
         "the cpu preset with the frozen, seeded, randomly initialised ResNet-18 of every number before "
         "version 0.2 (no pretrained weights)",
     ),

@@ -12,6 +12,7 @@ JSON written here maps NaN and +-inf to ``null`` and numpy / torch scalars and a
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
@@ -34,6 +35,7 @@ __all__ = [
     "check_output_dir",
     "check_output_file",
     "to_jsonable",
+    "config_digest",
 ]
 
 
@@ -173,3 +175,14 @@ def check_output_file(path: str | os.PathLike, what: str = "output file", suffix
         raise OutputPathError(f"{what} {p}: no permission to replace it")
     check_output_dir(p.parent if str(p.parent) else Path("."), what=f"{what} {p}: its folder")
     return p
+
+
+def config_digest(config: Any, exclude: tuple[str, ...] = ()) -> str:
+    """A short stable hash (16 hex digits) of a JSON-able configuration (a dict or an object with
+    ``to_dict()``), leaving out the top-level keys ``exclude`` (outputs, progress bars, ...)."""
+    d = to_jsonable(config)
+    if not isinstance(d, dict):
+        raise ValueError(f"config_digest needs a mapping, got {type(d).__name__}")
+    for key in exclude:
+        d.pop(key, None)
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]

@@ -24,7 +24,15 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["METHODS", "register_method", "unregister_method", "get_method", "model_class", "method_names"]
+__all__ = [
+    "METHODS",
+    "register_method",
+    "unregister_method",
+    "get_method",
+    "model_class",
+    "method_names",
+    "model_methods",
+]
 
 METHODS: dict[str, type] = {}
 """Registered method classes by name, in registration order."""
@@ -74,3 +82,14 @@ def model_class(kind: str) -> type:
     if model is None:
         raise KeyError(kind)
     return model
+
+
+def model_methods(names: list[str] | tuple[str, ...]) -> list[str]:
+    """The methods to train for ``names``: each listed model method and every combination's components,
+    in order, each once (combinations themselves train nothing)."""
+    out: list[str] = []
+    for name in names:
+        for part in (*getattr(get_method(name), "components", ()), name):
+            if part not in out and not getattr(get_method(part), "components", ()):
+                out.append(part)
+    return out

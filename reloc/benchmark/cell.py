@@ -24,7 +24,7 @@ from reloc.benchmark.sets import EvalSets, axis_novelty, pixel_novelty, render_s
 from reloc.config import ModelConfig, TrainConfig, get_preset, replace_checked
 from reloc.evaluation.axes import IN_DISTRIBUTION, evaluate_axes, finite_uncertainty
 from reloc.evaluation.modes import mode_recovery
-from reloc.methods.base import CombinedMethod, EvalContext, Prediction, UncertaintyMethod, make_method
+from reloc.methods.base import EvalContext, Prediction, UncertaintyMethod, combine_fitted, make_method
 from reloc.metrics import spearman
 from reloc.model import CVAE
 from reloc.registry import get_method
@@ -180,11 +180,8 @@ def predict_methods(cfg: BenchmarkConfig, cell: Cell, fitted: dict[str, Uncertai
             preds[name] = method.predict(frames.images, n_samples=cfg.samples, generator=gen)
     context = EvalContext(frames.labels.family, frames.labels.in_distribution, seed=cell.seed)
     for name in cfg.methods:
-        cls = get_method(name)
-        if cls.components:
-            combo: CombinedMethod = make_method(name, **cfg.options_for(name))  # type: ignore[assignment]
-            combo.attach({c: fitted[c] for c in cls.components})
-            preds[name] = combo.combine({c: preds[c] for c in cls.components}, context)
+        if get_method(name).components:
+            preds[name] = combine_fitted(name, cfg.options_for(name), fitted, preds, context)
     for name in cfg.methods:  # a method's extra signals (e.g. the ensemble's terms) are reported as name/term
         for key, value in preds[name].extras.items():
             if key.startswith(SIGNAL_PREFIX):

@@ -8,15 +8,13 @@ method runs with its registered default options, updated by ``method_options[nam
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 from reloc.config import get_preset
-from reloc.io import to_jsonable
-from reloc.registry import get_method
+from reloc.io import config_digest, to_jsonable
+from reloc.registry import get_method, model_methods
 from synth_scenes import OOD_FAMILIES
 
 __all__ = ["FamilySpec", "FAMILY_SPECS", "BenchmarkConfig", "BENCHMARK_PRESETS", "DEFAULT_METHOD_OPTIONS"]
@@ -146,12 +144,7 @@ class BenchmarkConfig:
 
     def fitted_methods(self) -> list[str]:
         """The methods a cell trains: the listed model methods and every combination's components."""
-        out: list[str] = []
-        for name in self.methods:
-            for part in (*get_method(name).components, name):
-                if part not in out and not get_method(part).components:
-                    out.append(part)
-        return out
+        return model_methods(self.methods)
 
     def replace(self, **changes: Any) -> BenchmarkConfig:
         return dataclasses.replace(self, **changes)
@@ -161,10 +154,7 @@ class BenchmarkConfig:
 
     def cell_digest(self) -> str:
         """Hash of what defines a cell's numbers (not the output folder, seeds or families list)."""
-        d = self.to_dict()
-        for key in ("out", "families", "seeds", "store_frames", "resume", "progress"):
-            d.pop(key, None)
-        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+        return config_digest(self.to_dict(), exclude=("out", "families", "seeds", "store_frames", "resume", "progress"))
 
     @classmethod
     def named(cls, name: str, **overrides: Any) -> BenchmarkConfig:

@@ -21,8 +21,6 @@ finished cells (``resume``). The merge reads the cells in the configuration's or
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import logging
 import time
 from collections.abc import Mapping
@@ -35,16 +33,17 @@ import torch
 from tqdm.auto import tqdm
 
 from reloc.benchmark.config import DEFAULT_METHOD_OPTIONS
+from reloc.benchmark.run import cell_path, load_cell
 from reloc.benchmark.tables import mean_std
 from reloc.config import ModelConfig, TrainConfig, get_preset
 from reloc.datasets import DatasetSpec, PoseDataset, open_dataset
 from reloc.datasets.paths import check_folder_name
 from reloc.evaluation.axes import IN_DISTRIBUTION, finite_uncertainty
 from reloc.evaluation.protocol import DEFAULT_NUMBING_THRESHOLD_M, average_over_scenes, evaluate_predictions
-from reloc.io import atomic_write_json, atomic_write_text, check_output_dir, to_jsonable
-from reloc.methods.base import CombinedMethod, EvalContext, Prediction, UncertaintyMethod, make_method
+from reloc.io import atomic_write_json, atomic_write_text, check_output_dir, config_digest, to_jsonable
+from reloc.methods.base import EvalContext, Prediction, UncertaintyMethod, combine_fitted, make_method, pose_estimate
 from reloc.model import CVAE
-from reloc.registry import get_method
+from reloc.registry import get_method, model_methods
 from reloc.runtime import extract_features, set_threads
 
 __all__ = [
@@ -183,12 +182,7 @@ class RealBenchmarkConfig:
 
     def fitted_methods(self) -> list[str]:
         """The model methods a cell trains: the listed ones and every combination's components."""
-        out: list[str] = []
-        for name in self.methods:
-            for part in (*get_method(name).components, name):
-                if part not in out and not get_method(part).components:
-                    out.append(part)
-        return out
+        return model_methods(self.methods)
 
     def model_configs(self, seed: int) -> tuple[ModelConfig, TrainConfig]:
         preset = get_preset(self.preset)
@@ -206,27 +200,11 @@ class RealBenchmarkConfig:
 
     def cell_digest(self) -> str:
         """Hash of what defines a cell's numbers (not the output folder, the scenes or seeds listed)."""
-        d = self.to_dict()
-        for key in ("out", "scenes", "seeds", "resume", "progress"):
-            d.pop(key, None)
-        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+        return config_digest(self.to_dict(), exclude=("out", "scenes", "seeds", "resume", "progress"))
 
 
 # ----------------------------------------------------------------------------------------------
 # one cell
-
-
-def cell_path(out: Path, scene: str, seed: int) -> Path:
-    return out / "cells" / f"{scene}_s{seed}.json"
-
-
-def load_cell(path: Path, cfg: RealBenchmarkConfig) -> dict | None:
-    """A finished cell of the same configuration, or None (missing, unreadable or from another config)."""
-    try:
-        cell = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    return cell if isinstance(cell, dict) and cell.get("config_digest") == cfg.cell_digest() else None
 
 
 def load_splits(cfg: RealBenchmarkConfig, scene: str, size: int) -> tuple[PoseDataset, PoseDataset]:
@@ -287,18 +265,13 @@ def _predict(
     n = len(test)
     context = EvalContext(np.full(n, IN_DISTRIBUTION), np.ones(n, dtype=bool), seed=seed)  # no OOD labels
     for name in cfg.methods:
-        cls = get_method(name)
-        if cls.components:
-            combo: CombinedMethod = make_method(name, **cfg.options_for(name))  # type: ignore[assignment]
-            combo.attach({c: fitted[c] for c in cls.components})
-            preds[name] = combo.combine({c: preds[c] for c in cls.components}, context)
+        if get_method(name).components:
+            preds[name] = combine_fitted(name, cfg.options_for(name), fitted, preds, context)
     return preds
 
 
 def _evaluate(cfg: RealBenchmarkConfig, name: str, pred: Prediction, test: PoseDataset, label: str) -> dict[str, Any]:
-    cls = get_method(name)
-    use_samples = pred.samples is not None and (cls.sampling or bool(cls.components))
-    est = (pred.samples if use_samples else pred.point).double().numpy()
+    est = pose_estimate(name, pred).double().numpy()
     u, n_bad = finite_uncertainty(pred.uncertainty)
     m = evaluate_predictions(
         est,

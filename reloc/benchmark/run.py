@@ -32,11 +32,13 @@ logger = logging.getLogger(__name__)
 
 
 def cell_path(out: Path, family: str, seed: int) -> Path:
+    """``out/cells/<family or scene>_s<seed>.json``."""
     return out / "cells" / f"{family}_s{seed}.json"
 
 
-def load_cell(path: Path, cfg: BenchmarkConfig) -> dict | None:
-    """A finished cell of the same configuration, or None (missing, unreadable or from another config)."""
+def load_cell(path: Path, cfg: BenchmarkConfig | Any) -> dict | None:
+    """A finished cell of the same configuration (``cfg.cell_digest()``), or None (missing, unreadable or
+    from another configuration). Also for the real-data benchmark's configurations."""
     try:
         cell = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):

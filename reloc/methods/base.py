@@ -48,7 +48,16 @@ from reloc.training import TrainResult, train_model
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["Prediction", "EvalContext", "UncertaintyMethod", "CombinedMethod", "make_method", "load_method"]
+__all__ = [
+    "Prediction",
+    "EvalContext",
+    "UncertaintyMethod",
+    "CombinedMethod",
+    "make_method",
+    "load_method",
+    "pose_estimate",
+    "combine_fitted",
+]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -173,6 +182,22 @@ class UncertaintyMethod:
         """Extra constructor arguments of the model (besides the config)."""
         return {}
 
+    def check_fit_inputs(
+        self, images: Any, world_from_cam: Any, raw_features: torch.Tensor | None, model_cfg: ModelConfig
+    ) -> tuple[int, torch.Tensor]:
+        """Validate a fit's inputs. -> (number of frames, the checked (N, 4, 4) poses)."""
+        if images is None and raw_features is None:
+            raise ValueError("pass images (or raw_features= for a frozen backbone)")
+        if raw_features is not None and not self.accepts_features:
+            raise ValueError(f"{self.name} needs images, not precomputed features")
+        if raw_features is not None and not model_cfg.freeze_backbone:
+            raise ValueError("raw_features need a frozen backbone (ModelConfig.freeze_backbone=True)")
+        n = check_images(images) if images is not None else len(raw_features)
+        poses = check_world_from_cam(world_from_cam, "training world_from_cam", min_count=2)
+        if poses.shape[0] != n:
+            raise ValueError(f"got {poses.shape[0]} poses for {n} images")
+        return n, poses
+
     def fit(
         self,
         images: Any,
@@ -193,16 +218,7 @@ class UncertaintyMethod:
         """
         model_cfg = model_cfg or ModelConfig()
         train_cfg = train_cfg or TrainConfig()
-        if images is None and raw_features is None:
-            raise ValueError("pass images (or raw_features= for a frozen backbone)")
-        if raw_features is not None and not self.accepts_features:
-            raise ValueError(f"{self.name} needs images, not precomputed features")
-        if raw_features is not None and not model_cfg.freeze_backbone:
-            raise ValueError("raw_features need a frozen backbone (ModelConfig.freeze_backbone=True)")
-        n = check_images(images) if images is not None else len(raw_features)
-        poses = check_world_from_cam(world_from_cam, "training world_from_cam", min_count=2)
-        if poses.shape[0] != n:
-            raise ValueError(f"got {poses.shape[0]} poses for {n} images")
+        n, poses = self.check_fit_inputs(images, world_from_cam, raw_features, model_cfg)
         with torch.random.fork_rng(devices=[]):  # the weight initialisation: seeded, global RNG untouched
             torch.manual_seed(train_cfg.seed)
             self.model = self.build_model(model_cfg)
@@ -505,3 +521,27 @@ def load_method(
     except ValueError as e:
         raise CheckpointError(f"{path}: {e}") from None
     return cls.load(path, map_location, blob=blob, **options)
+
+
+def pose_estimate(name: str, pred: Prediction) -> torch.Tensor:
+    """What the protocol scores (METHOD.md §8): the samples of a sampling method (or of a combination of
+    one; the closest-fraction rule), else the point estimate. ``name`` may be ``method/signal``."""
+    cls = get_method(name.split("/")[0])
+    if pred.samples is not None and (cls.sampling or bool(cls.components)):
+        return pred.samples
+    return pred.point
+
+
+def combine_fitted(
+    name: str,
+    options: dict[str, Any],
+    fitted: dict[str, UncertaintyMethod],
+    predictions: dict[str, Prediction],
+    context: EvalContext | None,
+) -> Prediction:
+    """The prediction of the combination ``name`` from its already fitted components' predictions."""
+    combo = make_method(name, **options)
+    if not isinstance(combo, CombinedMethod):
+        raise ValueError(f"{name!r} is not a combination of methods")
+    combo.attach({c: fitted[c] for c in combo.components})
+    return combo.combine({c: predictions[c] for c in combo.components}, context)

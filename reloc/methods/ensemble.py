@@ -27,10 +27,10 @@ import torch
 from torch import nn
 
 from reloc.config import ModelConfig, TrainConfig
-from reloc.geometry import check_world_from_cam, medoid_pose
+from reloc.geometry import medoid_pose
 from reloc.methods.base import Prediction, UncertaintyMethod
 from reloc.model import CVAE
-from reloc.posemodel import PoseModel, check_images
+from reloc.posemodel import PoseModel
 from reloc.registry import register_method
 from reloc.rng import Generators
 from reloc.training import TrainResult, train_model
@@ -128,12 +128,7 @@ class CVAEEnsemble(UncertaintyMethod):
         computed once (or taken from ``raw_features``)."""
         model_cfg = model_cfg or ModelConfig(freeze_backbone=True)
         train_cfg = train_cfg or TrainConfig()
-        if images is None and raw_features is None:
-            raise ValueError("pass images (or raw_features= for the frozen backbone)")
-        n = check_images(images) if images is not None else len(raw_features)
-        poses = check_world_from_cam(world_from_cam, "training world_from_cam", min_count=2)
-        if poses.shape[0] != n:
-            raise ValueError(f"got {poses.shape[0]} poses for {n} images")
+        _, poses = self.check_fit_inputs(images, world_from_cam, raw_features, model_cfg)
         with torch.random.fork_rng(devices=[]):  # the backbone and the unused default initialisation
             torch.manual_seed(train_cfg.seed)
             self.model = self.build_model(model_cfg)

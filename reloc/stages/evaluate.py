@@ -50,8 +50,16 @@ from reloc.evaluation.axes import IN_DISTRIBUTION, FrameLabels, evaluate_axes, f
 from reloc.evaluation.protocol import evaluate_predictions
 from reloc.evaluation.report import slug, write_report
 from reloc.io import atomic_savez, atomic_write_json, check_output_dir
-from reloc.methods.base import CombinedMethod, EvalContext, Prediction, UncertaintyMethod, load_method, make_method
-from reloc.registry import METHODS, get_method
+from reloc.methods.base import (
+    EvalContext,
+    Prediction,
+    UncertaintyMethod,
+    combine_fitted,
+    load_method,
+    make_method,
+    pose_estimate,
+)
+from reloc.registry import METHODS, get_method, model_methods
 from reloc.runtime import extract_features, pick_device, set_threads
 
 __all__ = ["EvaluateConfig", "main", "scene_names"]
@@ -158,12 +166,7 @@ class EvaluateConfig:
 
     def model_methods(self) -> list[str]:
         """The methods to load or train: the listed model methods and every combination's components."""
-        out: list[str] = []
-        for name in self.methods:
-            for part in (*get_method(name).components, name):
-                if part not in out and not get_method(part).components:
-                    out.append(part)
-        return out
+        return model_methods(self.methods)
 
 
 def scene_names(paths: tuple[str, ...]) -> list[str]:
@@ -296,8 +299,7 @@ def _metrics(
     scene: str,
     has_labels: bool = True,
 ) -> dict:
-    use_samples = pred.samples is not None and (get_method(name).sampling or bool(get_method(name).components))
-    est = (pred.samples if use_samples else pred.point).double().numpy()
+    est = pose_estimate(name, pred).double().numpy()
     u, n_bad = finite_uncertainty(pred.uncertainty)
     ood = ~labels.in_distribution
     m = evaluate_predictions(
@@ -329,12 +331,8 @@ def _combine(
     cfg: EvaluateConfig, name: str, fitted: dict, preds: dict[str, Prediction], labels: FrameLabels
 ) -> Prediction:
     """A combination's prediction from its components', standardised on the frames' in-distribution part."""
-    cls = get_method(name)
-    combo: CombinedMethod = make_method(name, **cfg.options_for(name))  # type: ignore[assignment]
-    combo.attach({c: fitted[c] for c in cls.components})
-    return combo.combine(
-        {c: preds[c] for c in cls.components}, EvalContext(labels.family, labels.in_distribution, cfg.seed)
-    )
+    context = EvalContext(labels.family, labels.in_distribution, cfg.seed)
+    return combine_fitted(name, cfg.options_for(name), fitted, preds, context)
 
 
 def main(cfg: EvaluateConfig) -> Path:
