@@ -64,7 +64,7 @@ def _predict(method, images, seed=0, **kw):
 
 
 def test_registry_holds_the_methods_and_their_combinations_in_order():
-    assert list(METHODS) == [*NAMES, "cvae+hrapr", "cvae+hrapr-learned"]
+    assert list(METHODS) == [*NAMES, "cvae+hrapr", "cvae+hrapr-learned", "cvae-ensemble"]
     for name in METHODS:
         cls = get_method(name)
         assert cls.name == name and isinstance(make_method(name), cls)
