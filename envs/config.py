@@ -15,6 +15,8 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
+from synth_scenes.render import BACKENDS as RENDER_BACKENDS
+
 from .rewards import REWARDS
 from .starts import START_MODES
 
@@ -81,6 +83,7 @@ class EnvConfig:
     yfov_deg: float | None = None
     device: str = "cpu"
     torch_threads: int | None = None
+    render_backend: str = "lean"
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -125,6 +128,8 @@ class EnvConfig:
             raise ValueError(f"device must be 'cpu', 'cuda', 'cuda:N' or 'auto', got {self.device!r}")
         if self.torch_threads is not None:
             s(self, "torch_threads", _int_in("torch_threads", self.torch_threads, 1, 1024))
+        if self.render_backend not in RENDER_BACKENDS:
+            raise ValueError(f"render_backend must be one of {list(RENDER_BACKENDS)}, got {self.render_backend!r}")
 
     def replace(self, **changes: Any) -> EnvConfig:
         return replace(self, **changes)

@@ -115,17 +115,13 @@ class RelocCore:
     @property
     def renderer(self):
         if self._renderer is None:
-            self._renderer = get_renderer(self.setup.image_size, self.setup.image_size, self.setup.yfov_deg)
+            S = self.setup.image_size
+            self._renderer = get_renderer(S, S, self.setup.yfov_deg, backend=self.cfg.render_backend)
         return self._renderer
 
     def _render(self, world_from_cam: np.ndarray, light_scale: np.ndarray) -> np.ndarray:
-        """The k views (k, H, W, 3) uint8: one ``render_many`` call per distinct light scale."""
-        S = self.setup.image_size
-        out = np.empty((len(world_from_cam), S, S, 3), np.uint8)
-        for s in np.unique(light_scale):
-            sel = light_scale == s
-            out[sel] = self.renderer.render_many(self.scene, world_from_cam[sel], light_scale=float(s))
-        return out
+        """The k views (k, H, W, 3) uint8 in one ``render_many`` call (one light scale per view)."""
+        return self.renderer.render_many(self.scene, world_from_cam, light_scale=np.asarray(light_scale, dtype=float))
 
     def _tick(self, phase: str, t0: float) -> float:
         t1 = time.perf_counter()

@@ -150,7 +150,7 @@ class CVAERelocEnv(gym.Env):
     include_image=False, continuous=False, reward="confident_correct", start="ood", move_step=0.25,
     turn_step_deg=15.0, pitch_step_deg=10.0, success_t_m=0.5, success_r_deg=10.0,
     confident_uncertainty=None, uncertainty_gain=0.1, step_cost=0.01, success_bonus=1.0,
-    yfov_deg=None, device="cpu", torch_threads=None, render_mode=None)``, checked by
+    yfov_deg=None, device="cpu", torch_threads=None, render_backend="lean", render_mode=None)``, checked by
     :class:`envs.config.EnvConfig` (``ValueError`` naming the argument and the allowed values):
 
     * ``checkpoint=None`` uses the bundled model; ``None`` scene arguments take the checkpoint's
@@ -163,6 +163,8 @@ class CVAERelocEnv(gym.Env):
       device: on NVIDIA EGL pick it with ``EGL_DEVICE_ID``).
     * ``torch_threads``: torch intra-op threads of the process (``None``: 1 in an ``AsyncVectorEnv``
       worker, otherwise unchanged).
+    * ``render_backend``: ``"lean"`` (default, synth_scenes' fast renderer) or ``"pyrender"`` (its PBR
+      path; other pixels, so use it with a model trained on it).
 
     ## Determinism
 

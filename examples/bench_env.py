@@ -60,8 +60,8 @@ def _run(step, reset, k: int, seconds: float, min_steps: int) -> tuple[float, in
     return calls * k / (time.perf_counter() - t0), calls
 
 
-def bench_single(size: int, seconds: float) -> dict:
-    env = gym.make("CVAEReloc-v0", image_size=size, n_samples=N, m_samples=M)
+def bench_single(size: int, seconds: float, backend: str = "lean") -> dict:
+    env = gym.make("CVAEReloc-v0", image_size=size, n_samples=N, m_samples=M, render_backend=backend)
     rng = np.random.default_rng(0)
     core = env.unwrapped.core
 
@@ -76,7 +76,7 @@ def bench_single(size: int, seconds: float) -> dict:
     t0 = time.perf_counter()
     rate, calls = _run(step, lambda: None, 1, seconds, 10)
     wall = time.perf_counter() - t0
-    out = {"mode": "single", "K": 1, "env_steps_per_s": rate, **_shares(core.timings, wall)}
+    out = {"mode": "single", "K": 1, "env_steps_per_s": rate, "backend": backend, **_shares(core.timings, wall)}
     env.close()
     return out
 
@@ -106,9 +106,15 @@ def bench_async(size: int, workers: int, seconds: float) -> dict:
     return {"mode": "async", "K": workers, "env_steps_per_s": rate, "worker_threads": list(threads)}
 
 
-def bench_batched(size: int, k: int, seconds: float) -> dict:
+def bench_batched(size: int, k: int, seconds: float, backend: str = "lean") -> dict:
     vec = gym.make_vec(
-        "CVAEReloc-v0", num_envs=k, vectorization_mode="vector_entry_point", image_size=size, n_samples=N, m_samples=M
+        "CVAEReloc-v0",
+        num_envs=k,
+        vectorization_mode="vector_entry_point",
+        image_size=size,
+        n_samples=N,
+        m_samples=M,
+        render_backend=backend,
     )
     core = vec.unwrapped.core
     vec.reset(seed=0)
@@ -117,7 +123,7 @@ def bench_batched(size: int, k: int, seconds: float) -> dict:
     t0 = time.perf_counter()
     rate, calls = _run(lambda: vec.step(vec.action_space.sample()), lambda: None, k, seconds, 3)
     wall = time.perf_counter() - t0
-    out = {"mode": "batched", "K": k, "env_steps_per_s": rate, **_shares(core.timings, wall)}
+    out = {"mode": "batched", "K": k, "env_steps_per_s": rate, "backend": backend, **_shares(core.timings, wall)}
     out["ms_per_env_step"] = {p: 1000 * core.timings.get(p, 0.0) / (calls + 2) / k for p in PHASES}
     vec.close()
     return out
@@ -181,15 +187,20 @@ def markdown(rows: list[dict], eff: dict, threads: int) -> str:
     lines = [
         f"CVAEReloc-v0, N = M = {N}, {threads} intra-op thread(s) in the main process, {os.cpu_count()} cores",
         "",
-        "| size | mode | K | env-steps/s | render | backbone | scoring | rest |",
-        "|---|---|---|---|---|---|---|---|",
+        "| size | mode | K | renderer | env-steps/s | render | backbone | scoring | rest |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         sh = r.get("share")
         parts = " | ".join(f"{100 * sh[p]:.0f} %" for p in (*PHASES, "rest")) if sh else " | | | "
-        lines.append(f"| {r['size']} | {r['mode']} | {r['K']} | {r['env_steps_per_s']:.1f} | {parts} |")
+        backend = r.get("backend", "lean")
+        lines.append(f"| {r['size']} | {r['mode']} | {r['K']} | {backend} | {r['env_steps_per_s']:.1f} | {parts} |")
     for size in sorted({r["size"] for r in rows}):
-        get = {(r["mode"], r["K"]): r["env_steps_per_s"] for r in rows if r["size"] == size}
+        get = {
+            (r["mode"], r["K"]): r["env_steps_per_s"]
+            for r in rows
+            if r["size"] == size and r.get("backend", "lean") == "lean"
+        }
         b32 = get.get(("batched", 32))
         if b32:
             lines.append(
@@ -207,7 +218,13 @@ def markdown(rows: list[dict], eff: dict, threads: int) -> str:
     return "\n".join(lines)
 
 
-def main(sizes=(64, 128), seconds: float = 6.0, threads: int | None = 1, out: str | None = None) -> dict:
+def main(
+    sizes=(64, 128),
+    seconds: float = 6.0,
+    threads: int | None = 1,
+    out: str | None = None,
+    compare_pyrender: bool = True,
+) -> dict:
     threads = set_threads(threads)
     peak = matmul_peak_gflops(threads)
     rows = []
@@ -220,6 +237,11 @@ def main(sizes=(64, 128), seconds: float = 6.0, threads: int | None = 1, out: st
             (bench_batched, (32,)),
         ):
             row = {"size": size, **fn(size, *args, seconds)}
+            logger.info("%s", row)
+            rows.append(row)
+    if compare_pyrender:  # the render share before the lean renderer (pyrender's PBR path), same run
+        for fn, args in ((bench_single, ()), (bench_batched, (32,))):
+            row = {"size": max(sizes), **fn(max(sizes), *args, seconds, "pyrender")}
             logger.info("%s", row)
             rows.append(row)
     eff = compute_efficiency(32, peak)
@@ -239,8 +261,9 @@ if __name__ == "__main__":
     ap.add_argument("--seconds", type=float, default=6.0, help="stepping time per configuration")
     ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads of the main process")
     ap.add_argument("--out", help="also write the JSON here")
+    ap.add_argument("--no-pyrender", action="store_true", help="skip the rows with pyrender's PBR renderer")
     a = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    res = main(tuple(a.sizes), a.seconds, a.threads, a.out)
+    res = main(tuple(a.sizes), a.seconds, a.threads, a.out, compare_pyrender=not a.no_pyrender)
     print(json.dumps({k: v for k, v in res.items() if k != "markdown"}, indent=1))
     print(res["markdown"])

@@ -52,3 +52,33 @@ def test_multi_scene_and_multi_method_shapes(tmp_path):
     assert not (tmp_path / "two" / "figures").exists()
     with pytest.raises(ValueError, match="no results"):
         write_report({}, tmp_path / "none")
+
+
+def test_html_page_embeds_the_tables_and_figures(tmp_path):
+    out = write_report({"CVAE": {"chess": scene_metrics(3)}}, tmp_path / "rep")
+    page = (out / "report.html").read_text()
+    assert page.startswith("<!DOCTYPE html>") and "<table>" in page
+    assert page.count("data:image/png;base64,") == 7 and "CVAE – chess" in page
+
+
+def test_a_failing_figure_leaves_no_partial_report(tmp_path, monkeypatch):
+    from reloc.evaluation import plots
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("cannot draw")
+
+    monkeypatch.setattr(plots, "plot_trajectory", boom)
+    with pytest.raises(RuntimeError, match="cannot draw"):
+        write_report({"CVAE": {"chess": scene_metrics(4)}}, tmp_path / "rep")
+    assert list((tmp_path / "rep").iterdir()) == []  # nothing written, the staging folder removed
+
+
+def test_huge_uncertainties_are_plotted_by_rank(tmp_path):
+    m = scene_metrics(5)
+    u = np.where(np.arange(m["n"]) % 2, 1e308, -1e308)
+    rng = np.random.default_rng(5)
+    gt = np.repeat(np.eye(4)[None], m["n"], axis=0)
+    gt[:, :3, 3] = rng.normal(size=(m["n"], 3))
+    huge = evaluate_predictions(gt + 0.0, gt, u, scene_name="s")
+    out = write_report({"X": {"s": huge}}, tmp_path / "rep")
+    assert (out / "figures" / "X" / "s_trajectory.png").stat().st_size > 1000
