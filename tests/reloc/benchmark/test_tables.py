@@ -57,4 +57,8 @@ def test_saturation_level_and_the_numbing_table():
         }
     )
     assert "1.20 \\|ln s\\|" in table  # a pipe would split the Markdown cell
+    undefined = {"saturates_at": None, "spearman_translation": None, "numbing_n_kept": 1, "n": 9}
+    undefined["spearman_translation_filtered"] = float("nan")  # one frame kept: no correlation
+    table = numbing_table({"yaw": {"distance_unit": "deg", "methods": {"cvae": undefined}}})
+    assert "| yaw | cvae | keeps growing | n/a | n/a (1/9) |" in table
     assert BenchmarkConfig().novelty_threshold == 0.75
