@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from .rewards import REWARDS
-from .starts import START_MODES
+from .starts import START_MODES, check_start_families
 
 __all__ = ["EnvConfig", "MAX_SAMPLES", "IMAGE_SIZE_RANGE"]
 
@@ -69,6 +69,7 @@ class EnvConfig:
     continuous: bool = False
     reward: str = "confident_correct"
     start: str = "ood"
+    start_families: tuple[str, ...] | None = None
     move_step: float = 0.25
     turn_step_deg: float = 15.0
     pitch_step_deg: float = 10.0
@@ -106,6 +107,8 @@ class EnvConfig:
             raise ValueError(f"reward must be one of {sorted(REWARDS)}, got {self.reward!r}")
         if self.start not in START_MODES:
             raise ValueError(f"start must be one of {START_MODES}, got {self.start!r}")
+        if self.start_families is not None:
+            s(self, "start_families", check_start_families(self.start_families))
         s(self, "move_step", _real("move_step", self.move_step, lo=0.0, hi=10.0, lo_open=True))
         s(self, "turn_step_deg", _real("turn_step_deg", self.turn_step_deg, lo=0.0, hi=180.0, lo_open=True))
         s(self, "pitch_step_deg", _real("pitch_step_deg", self.pitch_step_deg, lo=0.0, hi=90.0, lo_open=True))

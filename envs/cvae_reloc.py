@@ -112,8 +112,8 @@ class CVAERelocEnv(gym.Env):
 
     ``reset(seed=, options=)``; ``options`` may hold ``"start"`` (default: the ``start`` argument, itself
     ``"ood"`` by default; autoresets of vector envs use it too): ``"ood"`` (a random OOD
-    family of kind ``offset`` of ``synth_scenes.OOD_FAMILIES`` — lateral, height, yaw, pitch — at a
-    random non-zero level of the scene's default levels), ``"mapped"`` (a random pose of the mapped
+    family of ``start_families``, by default those of kind ``offset`` of ``synth_scenes.OOD_FAMILIES``
+    — lateral, height, yaw, pitch — at a random non-zero level of the scene's default levels), ``"mapped"`` (a random pose of the mapped
     trajectory, jittered), ``"random"`` (uniform in free space, random heading); or ``"ood_family"``
     (any registered family: also ``light`` and ``unseen``) + ``"level"`` for a controlled start; or
     ``"world_from_cam"``: an explicit rigid 4x4 pose in free space. ``"light_scale"`` in (0, 1] dims
@@ -147,14 +147,16 @@ class CVAERelocEnv(gym.Env):
 
     ``gym.make("CVAEReloc-v0", scene_family=None, scene_params=None, scene_seed=None,
     lighting=None, checkpoint=None, n_samples=32, m_samples=32, image_size=None,
-    include_image=False, continuous=False, reward="confident_correct", start="ood", move_step=0.25,
-    turn_step_deg=15.0, pitch_step_deg=10.0, success_t_m=0.5, success_r_deg=10.0,
+    include_image=False, continuous=False, reward="confident_correct", start="ood",
+    start_families=None, move_step=0.25, turn_step_deg=15.0, pitch_step_deg=10.0, success_t_m=0.5, success_r_deg=10.0,
     confident_uncertainty=None, uncertainty_gain=0.1, step_cost=0.01, success_bonus=1.0,
     yfov_deg=None, device="cpu", torch_threads=None, render_mode=None)``, checked by
     :class:`envs.config.EnvConfig` (``ValueError`` naming the argument and the allowed values):
 
     * ``checkpoint=None`` uses the bundled model; ``None`` scene arguments take the checkpoint's
       scene (its ``scene_params`` only when ``scene_family`` is the checkpoint's).
+    * ``start_families``: the OOD families (names of ``synth_scenes.OOD_FAMILIES``, e.g. ``("yaw",
+      "lateral")``) that a ``"ood"`` start draws from, at resets and autoresets (``None``: the offset ones).
     * ``image_size``: the rendered view's side in pixels (default: the model's input size; other
       sizes are resized to it by the model's preprocessing).
     * ``yfov_deg``: the camera's vertical field of view; it must equal the one the checkpoint was
@@ -172,7 +174,8 @@ class CVAERelocEnv(gym.Env):
     ## Version History
 
     * v0: initial version. This revision: batched vector env (``vector_entry_point``), rewards by
-      name, temporal filtering as wrappers, ``render_mode="human"``, stricter argument checks.
+      name, temporal filtering as wrappers, ``render_mode="human"``, stricter argument checks,
+      ``start_families``.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 8}
@@ -227,7 +230,7 @@ class CVAERelocEnv(gym.Env):
             raise RuntimeError("reset() called on a closed CVAERelocEnv")
         super().reset(seed=seed)
         self._ready, self._reset_failed = False, True
-        spec = parse_reset_options(options, self._core.scene, self.config.start)
+        spec = parse_reset_options(options, self._core.scene, self.config.start, self.config.start_families)
         self._core.start(0, spec, self.np_random)
         obs, info = self._core.observe(np.array([0]))
         info["collision"] = np.zeros(1, dtype=bool)

@@ -8,6 +8,11 @@
 semantics: an ended env is reset in the same step, its last observation in
 ``info["terminal_observation"]``, ``info["TimeLimit.truncated"]`` for time limits), converting
 Gymnasium's dict-of-arrays infos to SB3's list of dicts.
+
+:class:`CVAERelocExtractor` is a features extractor for ``MultiInputPolicy`` that brings the
+observation to order one (the raw uncertainty spans -1e3 to 1e5 nats, sample centres tens of metres)::
+
+    PPO("MultiInputPolicy", venv, policy_kwargs={"features_extractor_class": CVAERelocExtractor})
 """
 
 from __future__ import annotations
@@ -16,19 +21,22 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import torch
+from gymnasium import spaces
 from gymnasium.error import DependencyNotInstalled
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from .vector import CVAERelocVectorEnv
 
 try:
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
     from stable_baselines3.common.vec_env import VecEnv
 except ImportError as e:  # pragma: no cover - exercised only without the extra
     raise DependencyNotInstalled(
         'envs.sb3 needs stable-baselines3: pip install "cvae-reloc[sb3]" (or: pip install stable-baselines3)'
     ) from e
 
-__all__ = ["SB3VecEnv", "make_sb3_vec_env"]
+__all__ = ["SB3VecEnv", "make_sb3_vec_env", "CVAERelocExtractor", "symlog"]
 
 
 def _env_info(infos: dict[str, Any], i: int) -> dict[str, Any]:
@@ -119,3 +127,46 @@ def make_sb3_vec_env(num_envs: int, *, max_episode_steps: int | None = 100, **en
         num_envs, max_episode_steps=max_episode_steps, autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs
     )
     return SB3VecEnv(venv)
+
+
+def symlog(x: torch.Tensor) -> torch.Tensor:
+    """sign(x) log(1 + |x|): monotone, about x near 0, about log|x| far out (any shape)."""
+    return torch.sign(x) * torch.log1p(torch.abs(x))
+
+
+class CVAERelocExtractor(BaseFeaturesExtractor):
+    """Features of a ``CVAEReloc-v0`` observation, each of order one, for ``MultiInputPolicy``.
+
+    From ``pose_samples`` (B, N, 7): the N centres mapped to [-1, 1] by the space's bounds (the scene box)
+    and the N quaternions as they are, flattened, plus the mean centre and mean quaternion over the
+    samples (their order carries no meaning); ``symlog`` of ``uncertainty`` (B, 1) and of ``sample_spread``
+    (B, 2). -> (B, 7 N + 7 + 3). An observation with ``image`` (``include_image=True``) is refused.
+    """
+
+    def __init__(self, observation_space: spaces.Dict) -> None:
+        keys = {"pose_samples", "uncertainty", "sample_spread"}
+        if not isinstance(observation_space, spaces.Dict) or set(observation_space.spaces) != keys:
+            got = list(observation_space.spaces) if isinstance(observation_space, spaces.Dict) else observation_space
+            raise ValueError(f"CVAERelocExtractor needs the observation keys {sorted(keys)} (no image), got {got}")
+        pose = observation_space["pose_samples"]
+        n = pose.shape[0]
+        super().__init__(observation_space, features_dim=7 * n + 7 + 3)
+        lo, hi = pose.low[0, :3].astype(np.float64), pose.high[0, :3].astype(np.float64)
+        self.register_buffer("centre_mid", torch.as_tensor((lo + hi) / 2, dtype=torch.float32))
+        self.register_buffer("centre_half", torch.as_tensor(np.maximum((hi - lo) / 2, 1e-6), dtype=torch.float32))
+
+    def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
+        samples = observations["pose_samples"]  # (B, N, 7)
+        centres = (samples[..., :3] - self.centre_mid) / self.centre_half  # (B, N, 3) in [-1, 1]
+        quats = samples[..., 3:]  # (B, N, 4), qw >= 0
+        means = torch.cat([centres.mean(1), quats.mean(1)], 1)  # (B, 7)
+        return torch.cat(
+            [
+                centres.flatten(1),
+                quats.flatten(1),
+                means,
+                symlog(observations["uncertainty"]),
+                symlog(observations["sample_spread"]),
+            ],
+            1,
+        )

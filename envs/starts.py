@@ -2,7 +2,7 @@
 
 | option | value | start |
 |---|---|---|
-| ``"start"`` | ``"ood"`` (default: the env's ``start`` argument) | a random OOD family of kind ``offset`` (``synth_scenes.OOD_FAMILIES``) at a random OOD level |
+| ``"start"`` | ``"ood"`` (default: the env's ``start`` argument) | a random OOD family of the env's ``start_families`` (default: those of kind ``offset`` of ``synth_scenes.OOD_FAMILIES``) at a random OOD level |
 | | ``"mapped"`` | a random pose of the mapped trajectory, jittered (``Scene.test_poses``) |
 | | ``"random"`` | uniform in free space (``Scene.sample_free_positions``), random heading |
 | ``"ood_family"`` (+ ``"level"``) | any name of ``synth_scenes.OOD_FAMILIES`` | that family, at ``level`` or a random OOD level of the scene |
@@ -28,6 +28,7 @@ __all__ = [
     "START_MODES",
     "RESET_OPTIONS",
     "DEFAULT_START_FAMILIES",
+    "check_start_families",
     "StartSpec",
     "parse_reset_options",
     "Start",
@@ -37,7 +38,20 @@ __all__ = [
 START_MODES = ("ood", "mapped", "random")
 RESET_OPTIONS = ("start", "ood_family", "level", "world_from_cam", "light_scale")
 DEFAULT_START_FAMILIES = tuple(name for name, family in OOD_FAMILIES.items() if family.kind == "offset")
-"""The families a default (``"ood"``) start draws from: every registered OOD family of kind ``offset``."""
+"""The families a default (``"ood"``) start draws from: every registered OOD family of kind ``offset``.
+The env's ``start_families`` argument replaces them."""
+
+
+def check_start_families(value: Any) -> tuple[str, ...]:
+    """``start_families``: a non-empty sequence of distinct registered OOD family names. -> a tuple."""
+    ok = not isinstance(value, (str, bytes, Mapping)) and hasattr(value, "__iter__")
+    names = tuple(value) if ok else ()
+    ok = bool(names) and all(isinstance(n, str) and n in OOD_FAMILIES for n in names)
+    if not ok or len(set(names)) != len(names):
+        raise ValueError(
+            f"start_families must be a non-empty sequence of distinct names of {list(OOD_FAMILIES)}, got {value!r}"
+        )
+    return names
 
 
 @dataclass(frozen=True)
@@ -49,6 +63,8 @@ class StartSpec:
     level: float | None = None
     world_from_cam: np.ndarray | None = None
     light_scale: float | None = None
+    families: tuple[str, ...] = DEFAULT_START_FAMILIES
+    """The families an ``"ood"`` start without ``ood_family`` draws from (uniformly)."""
 
 
 @dataclass(frozen=True)
@@ -75,14 +91,22 @@ def _light_scale(value: Any) -> float:
     return float(value)
 
 
-def parse_reset_options(options: Mapping[str, Any] | None, scene: Scene, default_start: str = "ood") -> StartSpec:
+def parse_reset_options(
+    options: Mapping[str, Any] | None,
+    scene: Scene,
+    default_start: str = "ood",
+    families: tuple[str, ...] | None = None,
+) -> StartSpec:
     """Check ``reset(options=)``: unknown keys, start mode, family, level, pose, light. -> :class:`StartSpec`.
 
     ``default_start`` (the env's ``start`` argument) applies when ``options`` name no start (an
-    ``"ood_family"`` implies ``"ood"``); autoresets use it too.
+    ``"ood_family"`` implies ``"ood"``); autoresets use it too. ``families`` (the env's
+    ``start_families``; ``None``: :data:`DEFAULT_START_FAMILIES`) are what an ``"ood"`` start without
+    ``"ood_family"`` draws from.
     """
+    families = DEFAULT_START_FAMILIES if families is None else check_start_families(families)
     if options is None:
-        return StartSpec(start=default_start)
+        return StartSpec(start=default_start, families=families)
     if not isinstance(options, Mapping):
         raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
     unknown = sorted(set(options) - set(RESET_OPTIONS))
@@ -120,7 +144,7 @@ def parse_reset_options(options: Mapping[str, Any] | None, scene: Scene, default
         pose = T
     light = options.get("light_scale")
     light = None if light is None else _light_scale(light)
-    return StartSpec(start, family, level, pose, light)
+    return StartSpec(start, family, level, pose, light, families)
 
 
 def _from_pose(world_from_cam: np.ndarray, light_scale: float) -> Start:
@@ -147,7 +171,7 @@ def draw_start(spec: StartSpec, scene: Scene, mapped_reference: np.ndarray, rng:
         T[:3, 3] = position
         T[:3, :3] = _rot_y(float(rng.uniform(-math.pi, math.pi))) @ ref[:3, :3]
         return _from_pose(T, light)
-    name = spec.ood_family or DEFAULT_START_FAMILIES[int(rng.integers(len(DEFAULT_START_FAMILIES)))]
+    name = spec.ood_family or spec.families[int(rng.integers(len(spec.families)))]
     family = get_ood_family(name)
     if spec.level is not None:
         level = spec.level

@@ -157,7 +157,7 @@ class CVAERelocVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != K:
                 raise ValueError(f"seed must be None, an int or a list of {K} seeds, got {len(seeds)} seeds")
-        spec = parse_reset_options(options or None, self._core.scene, self.config.start)
+        spec = parse_reset_options(options or None, self._core.scene, self.config.start, self.config.start_families)
         idx = np.flatnonzero(mask)
         for i in idx:
             if seeds[i] is not None:
@@ -187,7 +187,7 @@ class CVAERelocVectorEnv(VectorEnv):
             )
         stepping = ~resetting
         step_idx, reset_idx = np.flatnonzero(stepping), np.flatnonzero(resetting)
-        no_options = parse_reset_options(None, self._core.scene, self.config.start)
+        no_options = parse_reset_options(None, self._core.scene, self.config.start, self.config.start_families)
         for i in reset_idx:
             self._core.start(int(i), no_options, self._rng(int(i)))
         collision = np.zeros(K, dtype=bool)
@@ -223,7 +223,7 @@ class CVAERelocVectorEnv(VectorEnv):
         for i in done_idx:
             final_obs[i] = copy.deepcopy(one_env(obs, int(i)))
         final_info = _batched_info({key: value.copy() for key, value in info.items()}, mask)
-        no_options = parse_reset_options(None, self._core.scene, self.config.start)
+        no_options = parse_reset_options(None, self._core.scene, self.config.start, self.config.start_families)
         for i in done_idx:
             self._core.start(int(i), no_options, self._rng(int(i)))
         r_obs, r_info = self._core.observe(done_idx)

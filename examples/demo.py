@@ -3,8 +3,8 @@
 1. Uncertainty and error by distance to the mapped trajectory: the camera is placed at every
    level of several OOD families (yaw, lateral, height, pitch, light) over several seeds.
 2. Episodes from off-trajectory starts with a random agent and a simple uncertainty-seeking agent
-   (hill climbing on the observed uncertainty: keep an action while uncertainty falls, undo and
-   switch when it rises). Reports final uncertainty, error and success.
+   (``envs.agents``: hill climbing on the observed uncertainty: keep an action while uncertainty
+   falls, undo and switch when it rises). Reports final uncertainty, error and success.
 3. Writes ``outputs/demo/``: ``uncertainty_by_distance.{json,md,png}``, ``episodes.json``,
    ``uncertainty_traces.png`` and a frame strip ``episode_strip.png`` (camera view + top-down map).
 
@@ -27,15 +27,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import envs  # noqa: F401  (registers CVAEReloc-v0)
-from envs.actions import DISCRETE_MOTIONS
+from envs.agents import make_agent
 from reloc.runtime import set_threads
 from synth_scenes import OOD_FAMILIES
 
 logger = logging.getLogger("demo")
 
 FAMILIES = tuple(name for name, family in OOD_FAMILIES.items() if family.kind in ("offset", "light"))
-# actions of CVAEReloc-v0 and their inverses (for undo): the action whose motion is the negated one
-INVERSE = {a: int(np.flatnonzero((DISCRETE_MOTIONS == -m).all(1))[0]) for a, m in enumerate(DISCRETE_MOTIONS)}
 
 
 @dataclass(frozen=True)
@@ -46,28 +44,6 @@ class DemoConfig:
     steps: int = 40
     n_samples: int = 32
     m_samples: int = 32
-
-
-class UncertaintySeekingAgent:
-    """Hill climbing on the observed uncertainty (observation only, no ground truth)."""
-
-    def __init__(self, rng: np.random.Generator):
-        self.rng = rng
-        self.action = int(rng.integers(8))
-        self.prev_u: float | None = None
-        self.undo: int | None = None
-
-    def act(self, obs) -> int:
-        u = float(obs["uncertainty"][0])
-        if self.undo is not None:  # the previous action was undone: pick a new direction
-            self.undo = None
-            self.action = int(self.rng.integers(8))
-        elif self.prev_u is not None and u > self.prev_u:  # got worse: undo it
-            self.undo = INVERSE[self.action]
-            self.prev_u = u
-            return self.undo
-        self.prev_u = u
-        return self.action
 
 
 def _write_json(path: Path, obj) -> None:
@@ -139,13 +115,12 @@ def run_episodes(env, agent_name: str, episodes: int, steps: int, record_frames:
     results, frames = [], []
     for ep in range(episodes):
         obs, info = env.reset(seed=500 + ep, options={"ood_family": ("yaw", "lateral", "pitch")[ep % 3]})
-        rng = np.random.default_rng(ep)
-        agent = UncertaintySeekingAgent(rng) if agent_name == "uncertainty_seeking" else None
+        agent = make_agent(agent_name, env.action_space, seed=ep)  # envs.agents: random, uncertainty_seeking
         trace = [info["uncertainty"]]
         errs = [info["t_err_m"]]
         ret, success = 0.0, False
         for t in range(steps):
-            action = agent.act(obs) if agent else int(rng.integers(8))
+            action, _ = agent.predict(obs)
             obs, r, term, trunc, info = env.step(action)
             ret += r
             trace.append(info["uncertainty"])

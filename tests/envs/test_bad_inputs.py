@@ -69,6 +69,8 @@ CONSTRUCTOR_CASES = [
     ({"device": "tpu"}, ValueError, "unknown device 'tpu'; use auto, cpu, cuda or cuda:N"),
     ({"device": 0}, ValueError, "device must be 'cpu', 'cuda', 'cuda:N' or 'auto'"),
     ({"torch_threads": 0}, ValueError, "torch_threads must be an integer in [1, 1024]"),
+    ({"start_families": ("yaw", "roll")}, ValueError, "start_families must be a non-empty sequence of distinct names"),
+    ({"start_families": "yaw"}, ValueError, "start_families must be a non-empty sequence of distinct names of"),
     ({"render_mode": "ascii"}, ValueError, "render_mode must be one of ['rgb_array', 'human'] or None, got 'ascii'"),
     ({"uncertainty_ema": 0.5}, TypeError, "got unknown arguments ['uncertainty_ema']; allowed:"),
     ({"checkpoint": 3}, ValueError, "checkpoint must be a path or None"),

@@ -18,7 +18,7 @@ from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.env_checker import check_env as sb3_check_env  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
 
-from envs.sb3 import SB3VecEnv, make_sb3_vec_env  # noqa: E402  (needs stable-baselines3)
+from envs.sb3 import CVAERelocExtractor, SB3VecEnv, make_sb3_vec_env, symlog  # noqa: E402  (needs stable-baselines3)
 
 FLOAT_ATOL = 5e-3  # batched vs batch-of-one rounding (see test_vector.py)
 
@@ -77,6 +77,31 @@ def test_adapter_needs_same_step_autoreset(tiny_kwargs):
         SB3VecEnv(CVAERelocVectorEnv(2, **tiny_kwargs))
 
 
+def test_extractor_features_are_of_order_one(tiny_kwargs):
+    """Centres in [-1, 1] by the scene box, quaternions as they are, symlog of uncertainty and spread:
+    every feature within a few units even where the raw uncertainty is clipped at 1e5."""
+    env = CVAERelocEnv(**tiny_kwargs)
+    space = env.observation_space
+    extractor = CVAERelocExtractor(space)
+    n = space["pose_samples"].shape[0]
+    assert extractor.features_dim == 7 * n + 10
+    batch = {key: [] for key in space.spaces}
+    for seed in range(4):
+        obs, _ = env.reset(seed=seed)
+        for key in batch:
+            batch[key].append(obs[key])
+    batch["uncertainty"][0] = np.array([1e5], np.float32)  # the clip: symlog -> 11.5
+    tensors = {key: torch.as_tensor(np.stack(v)) for key, v in batch.items()}
+    features = extractor(tensors)
+    assert features.shape == (4, 7 * n + 10) and torch.isfinite(features).all()
+    assert features[:, : 7 * n].abs().max() <= 1.0 + 1e-5  # centres and quaternions
+    assert features.abs().max() < 12.0
+    np.testing.assert_allclose(symlog(torch.tensor([-1.0, 0.0, np.e - 1])).numpy(), [-np.log(2), 0.0, 1.0], atol=1e-6)
+    with pytest.raises(ValueError, match="no image"):
+        CVAERelocExtractor(CVAERelocEnv(include_image=True, **tiny_kwargs).observation_space)
+    env.close()
+
+
 @pytest.fixture
 def keep_heading_reward():
     """A tiny, learnable task: stay aligned with the mapped trajectory (turning or pitching costs)."""
@@ -106,11 +131,13 @@ def _mean_return(model, venv, seeds: int = 2) -> float:
     return float(np.mean(returns))
 
 
-def test_ppo_improves_the_return_over_its_initial_policy(tiny_kwargs, keep_heading_reward):
+@pytest.mark.parametrize("seed", [0, 1])
+def test_ppo_improves_the_return_over_its_initial_policy(tiny_kwargs, keep_heading_reward, seed):
     """PPO on the batched vector env (8 cameras, 12-step episodes from mapped starts, reward -rotation
     distance to the map / 30 deg): after 3072 env steps the policy's mean return beats its initial
-    (near-uniform) policy's by a margin. Fixed seeds; random turning costs about -8 per episode, never
-    turning about -1."""
+    (near-uniform) policy's by a margin, for each of two training seeds, on the same fixed-seed evaluation
+    episodes. Random turning costs about -7 per episode, never turning about -1. (With learning_rate=0
+    the same test fails: the return does not move.)"""
     with num_threads(1):
         venv = make_sb3_vec_env(8, max_episode_steps=12, reward=keep_heading_reward, start="mapped", **tiny_kwargs)
         model = PPO(
@@ -121,7 +148,7 @@ def test_ppo_improves_the_return_over_its_initial_policy(tiny_kwargs, keep_headi
             n_epochs=5,
             learning_rate=3e-3,
             gamma=0.9,
-            seed=0,
+            seed=seed,
             device="cpu",
             verbose=0,
         )
@@ -129,6 +156,6 @@ def test_ppo_improves_the_return_over_its_initial_policy(tiny_kwargs, keep_headi
         model.learn(total_timesteps=3072)
         after = _mean_return(model, venv)
         venv.close()
-    print(f"PPO mean return: initial policy {before:.2f}, after 3072 steps {after:.2f}")
+    print(f"PPO seed {seed} mean return: initial policy {before:.2f}, after 3072 steps {after:.2f}")
     assert after > before + 1.5, (before, after)
     assert after > 0.6 * before, (before, after)  # returns are negative: at least 40 % of the cost gone
