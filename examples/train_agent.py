@@ -16,8 +16,8 @@
    ``--max-episode-steps``): success rate with a 95 % bootstrap interval over the starts, median final
    uncertainty and error; per reward, the seeds pooled (per-start means) and the paired difference to
    each baseline.
-3. Writes ``learning_curve.{csv,png}``, ``evaluation.{json,md}`` and ``policies/ppo_<reward>_s<seed>.zip``
-   under ``--out``.
+3. Writes ``learning_curve.{csv,png}``, ``evaluation.{json,md}``, ``evaluation_episodes.csv`` and
+   ``policies/ppo_<reward>_s<seed>.zip`` under ``--out``.
 
 Rewards (``envs.rewards``): ``uncertainty`` = 0.1 * clip(U_prev - U, -10, 10) - 0.01 uses no ground truth
 and never terminates; ``confident_correct`` adds a bonus of 1 and the end of the episode on success.
@@ -256,8 +256,8 @@ def _success_by_start(records: Sequence[EpisodeRecord], agents: Sequence[str], f
     return np.array([np.mean([r.success for r in sel if (r.family, r.start) == k]) for k in keys])
 
 
-def evaluate(cfg: TrainAgentConfig, policies: dict[str, PPO]) -> tuple[list[EpisodeRecord], dict[str, Any]]:
-    """Every policy and baseline on the same seeded starts. -> (episode records, summary)."""
+def evaluate(cfg: TrainAgentConfig, policies: dict[str, PPO]) -> list[EpisodeRecord]:
+    """Every policy and baseline on the same seeded starts. -> the episode records."""
     venv = CVAERelocVectorEnv(
         cfg.num_envs, max_episode_steps=cfg.max_episode_steps, reward="confident_correct", **cfg.env_arguments()
     )
@@ -281,6 +281,11 @@ def evaluate(cfg: TrainAgentConfig, policies: dict[str, PPO]) -> tuple[list[Epis
             )
             logger.info("evaluated %s in %.0f s", name, time.perf_counter() - t0)
     venv.close()
+    return records
+
+
+def summarize(cfg: TrainAgentConfig, records: Sequence[EpisodeRecord]) -> dict[str, Any]:
+    """Per agent and family, the seeds of each reward pooled, and PPO minus each baseline (paired by start)."""
     rows = summarize_episodes(records)
     pooled, differences = [], []
     for reward in cfg.rewards:
@@ -301,7 +306,7 @@ def evaluate(cfg: TrainAgentConfig, policies: dict[str, PPO]) -> tuple[list[Epis
                         "high": hi,
                     }
                 )
-    return records, {"per_agent": rows, "pooled": pooled, "paired_differences": differences}
+    return {"per_agent": rows, "pooled": pooled, "paired_differences": differences}
 
 
 def write_curve(path_csv: Path, path_png: Path, rows: list[dict[str, Any]]) -> None:
@@ -403,6 +408,35 @@ def evaluation_markdown(cfg: TrainAgentConfig, summary: dict[str, Any], command:
     return "\n".join(lines) + "\n"
 
 
+EPISODE_FIELDS = tuple(EpisodeRecord.__dataclass_fields__)
+
+
+def write_evaluation(
+    out: Path, cfg: TrainAgentConfig, records: Sequence[EpisodeRecord], timings: dict[str, float], command: str
+) -> str:
+    """``evaluation.json`` (config, seconds, summary), ``evaluation_episodes.csv`` (one row per episode) and
+    ``evaluation.md`` under ``out``. -> the Markdown."""
+    summary = summarize(cfg, records)
+    atomic_write_json(
+        out / "evaluation.json",
+        {
+            "command": command,
+            "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
+            "seconds": {k: round(v, 1) for k, v in timings.items()},
+            **summary,
+        },
+    )
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(EPISODE_FIELDS), lineterminator="\n")
+    writer.writeheader()
+    for r in records:
+        writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.to_dict().items()})
+    atomic_write_text(out / "evaluation_episodes.csv", buf.getvalue())
+    md = evaluation_markdown(cfg, summary, command)
+    atomic_write_text(out / "evaluation.md", md)
+    return md
+
+
 def main(cfg: TrainAgentConfig, command: str = "python examples/train_agent.py") -> Path:
     plt.switch_backend("Agg")
     set_threads(cfg.threads)  # 1 on a shared CPU (envs/README.md, "Threads")
@@ -421,22 +455,10 @@ def main(cfg: TrainAgentConfig, command: str = "python examples/train_agent.py")
             curve += rows
             write_curve(out / "learning_curve.csv", out / "learning_curve.png", curve)
     t = time.perf_counter()
-    records, summary = evaluate(cfg, policies)
+    records = evaluate(cfg, policies)
     timings["evaluation"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
-    atomic_write_json(
-        out / "evaluation.json",
-        {
-            "command": command,
-            "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
-            "seconds": timings,
-            **summary,
-            "episodes": [r.to_dict() for r in records],
-        },
-    )
-    md = evaluation_markdown(cfg, summary, command)
-    atomic_write_text(out / "evaluation.md", md)
-    print(md)
+    print(write_evaluation(out, cfg, records, timings, command))
     logger.info("done in %.0f s -> %s", timings["total"], out)
     return out
 
