@@ -264,5 +264,7 @@ class CVAERelocVectorEnv(VectorEnv):
         return tuple(self._core.frame(i) for i in range(self.num_envs))
 
     def close_extras(self, **kwargs: Any) -> None:
-        self._core.close()
+        core = getattr(self, "_core", None)  # absent when __init__ refused its arguments
+        if core is not None:
+            core.close()
         self._closed = True

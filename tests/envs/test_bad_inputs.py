@@ -259,3 +259,10 @@ def test_vector_step_before_reset_is_refused(tiny_kwargs):
     with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\) \(envs \[0, 1\] not reset\)"):
         env.step(np.array([0, 0]))
     env.close()
+
+
+def test_a_vector_env_refused_in_init_closes_quietly():
+    """__del__ closes a half-built env: its close must not raise (it did, AttributeError on _core)."""
+    env = CVAERelocVectorEnv.__new__(CVAERelocVectorEnv)
+    env.close()
+    assert env.closed
