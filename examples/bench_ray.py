@@ -25,8 +25,10 @@ from reloc.runtime import set_threads
 
 def _cells(out: Path) -> dict:
     skip = ("seconds", "timings", "training", "attempts")
-    return {p.name: json.dumps({k: v for k, v in json.loads(p.read_text()).items() if k not in skip}, sort_keys=True)
-            for p in sorted((out / "cells").iterdir())}
+    return {
+        p.name: json.dumps({k: v for k, v in json.loads(p.read_text()).items() if k not in skip}, sort_keys=True)
+        for p in sorted((out / "cells").iterdir())
+    }
 
 
 def run(seeds: tuple[int, ...], out: Path) -> dict:
@@ -39,8 +41,12 @@ def run(seeds: tuple[int, ...], out: Path) -> dict:
     import ray  # noqa: PLC0415 - optional dependency (the 'distributed' extra)
 
     t0 = time.perf_counter()
-    ray.init(num_cpus=len(seeds), include_dashboard=False, log_to_driver=False,
-             runtime_env={"env_vars": {"CVAE_RELOC_THREADS": "1", "OMP_NUM_THREADS": "1"}})
+    ray.init(
+        num_cpus=len(seeds),
+        include_dashboard=False,
+        log_to_driver=False,
+        runtime_env={"env_vars": {"CVAE_RELOC_THREADS": "1", "OMP_NUM_THREADS": "1"}},
+    )
     startup = time.perf_counter() - t0
     t0 = time.perf_counter()
     main(base.replace(out=str(out / "ray")), make_executor("ray"))
