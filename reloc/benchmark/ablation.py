@@ -94,6 +94,9 @@ VARIANTS: dict[str, Variant] = {
         Variant(
             "pretrained, CVAE ensemble of 4 (decomposition)", methods=("cvae-ensemble",), benchmark=PRETRAINED_MAIN
         ),
+        # pretrained features off the map are far outside the training features: the unbounded decoder
+        # extrapolates to poses kilometres away; the sigmoid keeps decoded translations in the scene's box
+        Variant("pretrained, bounded translation", model={"bounded_translation": True}, benchmark=PRETRAINED_MAIN),
     )
 }
 
@@ -101,7 +104,7 @@ GROUPS: dict[str, list[str]] = {
     "first": list(VARIANTS)[:10],
     "second": [*list(VARIANTS)[10:17], "cpu preset (free bits 2)"],
     "pretrained-size": ["pretrained, 64 px", "pretrained, 128 px", "pretrained, 224 px"],
-    "pretrained": list(VARIANTS)[20:],
+    "pretrained": list(VARIANTS)[17:],  # every variant on ImageNet features, the sizes included
     "all": list(VARIANTS),
 }
 
