@@ -28,6 +28,7 @@ import numpy as np
 
 import envs  # noqa: F401  (registers CVAEReloc-v0)
 from envs.agents import make_agent
+from envs.observation import UNCERTAINTY_BOUNDS
 from reloc.runtime import set_threads
 from synth_scenes import OOD_FAMILIES
 
@@ -59,13 +60,15 @@ def distance_sweep(env, seeds: int) -> list[dict]:
         for level in scene.default_levels(family):
             for seed in range(seeds):
                 for rep in range(2):
-                    _, info = env.reset(seed=1000 * seed + rep, options={"ood_family": family, "level": level})
+                    obs, info = env.reset(seed=1000 * seed + rep, options={"ood_family": family, "level": level})
                     rows.append(
                         {
                             "family": family,
                             "level": float(level),
                             "seed": seed,
                             "uncertainty": info["uncertainty"],
+                            "clipped": bool(obs["uncertainty"][0] >= UNCERTAINTY_BOUNDS[1]),
+                            "sample_spread_m": float(obs["sample_spread"][0]),
                             "t_err_m": info["t_err_m"],
                             "r_err_deg": info["r_err_deg"],
                             "closest_t_err_m": info["closest_t_err_m"],
@@ -80,9 +83,9 @@ def summarize_sweep(rows: list[dict]) -> tuple[list[dict], str]:
     table, lines = (
         [],
         [
-            "| family | level | distance (m / deg) | uncertainty mean ± sd | point t-err (m) | "
-            "closest-sample t-err (m) | point r-err (deg) |",
-            "|---|---|---|---|---|---|---|",
+            "| family | level | distance (m / deg) | uncertainty median [IQR] | at the clip | point t-err (m) | "
+            "closest-sample t-err (m) | sample spread (m) | point r-err (deg) |",
+            "|---|---|---|---|---|---|---|---|---|",
         ],
     )
     for family in FAMILIES:
@@ -94,8 +97,11 @@ def summarize_sweep(rows: list[dict]) -> tuple[list[dict], str]:
                 "family": family,
                 "level": level,
                 "n": len(sel),
-                "uncertainty_mean": float(u.mean()),
-                "uncertainty_sd": float(u.std()),
+                "uncertainty_median": float(np.median(u)),
+                "uncertainty_q25": float(np.quantile(u, 0.25)),
+                "uncertainty_q75": float(np.quantile(u, 0.75)),
+                "clipped_share": float(np.mean([r["clipped"] for r in sel])),
+                "sample_spread_median_m": float(np.median([r["sample_spread_m"] for r in sel])),
                 "t_err_median": float(np.median([r["t_err_m"] for r in sel])),
                 "closest_t_err_median": float(np.median([r["closest_t_err_m"] for r in sel])),
                 "r_err_median": float(np.median([r["r_err_deg"] for r in sel])),
@@ -105,8 +111,9 @@ def summarize_sweep(rows: list[dict]) -> tuple[list[dict], str]:
             table.append(entry)
             lines.append(
                 f"| {family} | {level:g} | {entry['distance_m']:.2f} / {entry['distance_deg']:.0f} | "
-                f"{entry['uncertainty_mean']:.2f} ± {entry['uncertainty_sd']:.2f} | "
-                f"{entry['t_err_median']:.2f} | {entry['closest_t_err_median']:.2f} | {entry['r_err_median']:.1f} |"
+                f"{entry['uncertainty_median']:.4g} [{entry['uncertainty_q25']:.4g}, {entry['uncertainty_q75']:.4g}] | "
+                f"{entry['clipped_share']:.0%} | {entry['t_err_median']:.4g} | {entry['closest_t_err_median']:.2f} | "
+                f"{entry['sample_spread_median_m']:.3g} | {entry['r_err_median']:.1f} |"
             )
     return table, "\n".join(lines)
 
@@ -170,18 +177,23 @@ def main(cfg: DemoConfig) -> Path:
     )
     print(md)
 
-    fig, axes = plt.subplots(1, len(FAMILIES), figsize=(3.2 * len(FAMILIES), 3), sharey=True)
-    for ax, family in zip(axes, FAMILIES):
+    fig, axes = plt.subplots(2, len(FAMILIES), figsize=(3.2 * len(FAMILIES), 5.6), sharey="row", sharex="col")
+    for j, family in enumerate(FAMILIES):
         sel = [e for e in table if e["family"] == family]
         x = [e["level"] for e in sel]
-        ax.errorbar(
-            x, [e["uncertainty_mean"] for e in sel], yerr=[e["uncertainty_sd"] for e in sel], marker="o", capsize=3
-        )
-        ax.set_title(family)
-        ax.set_xlabel("light scale" if family == "light" else "OOD level")
+        med = np.array([e["uncertainty_median"] for e in sel])
+        lo, hi = med - [e["uncertainty_q25"] for e in sel], [e["uncertainty_q75"] for e in sel] - med
+        axes[0, j].errorbar(x, med, yerr=[lo, hi], marker="o", capsize=3)
+        axes[0, j].axhline(UNCERTAINTY_BOUNDS[1], color="grey", ls=":", lw=1)
+        axes[0, j].set_yscale("symlog", linthresh=10.0)
+        axes[0, j].set_title(family)
+        axes[1, j].plot(x, [max(e["t_err_median"], 1e-3) for e in sel], marker="o", color="tab:red")
+        axes[1, j].set_yscale("log")
+        axes[1, j].set_xlabel("light scale" if family == "light" else "OOD level")
         if family == "light":
-            ax.invert_xaxis()
-    axes[0].set_ylabel("uncertainty (nats)")
+            axes[1, j].invert_xaxis()
+    axes[0, 0].set_ylabel("uncertainty (nats, median, IQR)")
+    axes[1, 0].set_ylabel("point t-err (m, median)")
     fig.tight_layout()
     fig.savefig(out / "uncertainty_by_distance.png", dpi=110)
     plt.close(fig)

@@ -83,11 +83,12 @@ def _far_signal_auroc(method_summary: dict, signal: Sequence[str]) -> float | No
 
 
 def target_rows(
-    summaries: dict[str, dict], methods: Sequence[str] = ("cvae", "cvae-ensemble/epistemic", "cvae-ensemble/paper")
+    summaries: dict[str, dict], methods: Sequence[str] = ("cvae", "cvae-ensemble")
 ) -> list[dict[str, Any]]:
     """Per backbone, family and method: the numbers behind :data:`TARGETS` and whether each is met.
 
-    ``auroc_signal`` pools every level of the signal axes; ``auroc_far_signal`` averages the far-half
+    ``cvae-ensemble``'s uncertainty is its epistemic term (the mutual information). ``auroc_signal`` pools
+    every level of the signal axes; ``auroc_far_signal`` averages the far-half
     AUROC of each signal axis; both are compared with MC dropout's (``bpn``) of the same backbone."""
     rows = []
     for label, summary in summaries.items():
