@@ -80,7 +80,7 @@ VARIANTS: dict[str, Variant] = {
         Variant("fine-tuned backbone", model={"freeze_backbone": False}, train={"cache_features": False}),
         Variant("median over samples (robust score)", method={"aggregate": "median"}),
         # the paper's regime: ImageNet-pretrained features (EfficientNet-Lite0, offline), CVAE and MC dropout
-        Variant("pretrained, 64 px", methods=("cvae", "bpn"), benchmark=PRETRAINED),
+        Variant("pretrained, 64 px", methods=("cvae", "bpn"), benchmark={**PRETRAINED, "image_size": 64}),
         Variant("pretrained, 128 px", methods=("cvae", "bpn"), benchmark={**PRETRAINED, "image_size": 128}),
         Variant("pretrained, 224 px", methods=("cvae", "bpn"), benchmark={**PRETRAINED, "image_size": 224}),
         Variant("pretrained, free bits 0 (the paper's model)", train={"free_bits": 0.0}, benchmark=PRETRAINED_MAIN),

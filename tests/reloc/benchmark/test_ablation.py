@@ -5,6 +5,7 @@ import json
 import pytest
 
 from reloc.benchmark.ablation import GROUPS, VARIANTS, AblationConfig, main, select_variants, variant_config
+from reloc.benchmark.config import BenchmarkConfig
 
 pytestmark = [
     pytest.mark.filterwarnings("ignore::reloc.diagnostics.LatentCollapseWarning"),
@@ -44,3 +45,15 @@ def test_main_runs_variants_and_resumes(tmp_path, tiny_benchmark, monkeypatch):
 
     monkeypatch.setattr(executors, "run_cell", lambda *a, **k: pytest.fail("a finished cell was run again"))
     main(cfg)
+
+
+def test_every_variant_is_a_different_configuration(tmp_path):
+    """Two variants with the same cell digest would be the same experiment under two names (the 64 px
+    variant once inherited the benchmark's image size and silently became the 128 px one)."""
+    digests = {}
+    for v in VARIANTS.values():
+        d = (v.family, variant_config(BenchmarkConfig(), v, tmp_path).cell_digest())
+        assert d not in digests, f"{v.name!r} and {digests.get(d)!r} are the same configuration"
+        digests[d] = v.name
+    sizes = {n: variant_config(BenchmarkConfig(), VARIANTS[n], tmp_path).image_size for n in GROUPS["pretrained-size"]}
+    assert sizes == {"pretrained, 64 px": 64, "pretrained, 128 px": 128, "pretrained, 224 px": 224}
