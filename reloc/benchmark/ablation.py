@@ -215,10 +215,12 @@ def main(cfg: AblationConfig, executor: LocalExecutor | RayExecutor | None = Non
     executor.run(jobs, write, progress=cfg.progress)
     results = {v.name: [cells[f"{v.slug}_s{s}"] for s in cfg.seeds] for v in variants}
     wall = time.perf_counter() - t0
+    cell_seconds = sum(float(c.get("seconds") or 0.0) for v_cells in results.values() for c in v_cells)
     base = cfg.base
     lines = [
         f"seeds {list(cfg.seeds)}, {base.image_size} px, {base.train_frames} training frames, {base.iterations} "
-        f"iterations (unless noted), CVAE N = M = {base.options_for('cvae')['n']}; wall time {wall / 60:.1f} min\n",
+        f"iterations (unless noted), CVAE N = M = {base.options_for('cvae')['n']}; wall time of this call "
+        f"{wall / 60:.1f} min; the cells took {cell_seconds / 60:.1f} min in all (a resumed run reuses finished cells)\n",
         "| variant | AUROC signal axes | AUROC all axes | AUROC lateral (far) | AUROC yaw (far) | AUROC light (far) | "
         "AUROC unseen (far) | ρ(u, t-err) | mode share | ρ(u, modes) test | t-err closest 10 % (m) | KL (nats) | "
         "z-sens (m) | collapsed | #u>1e3 | ms / it |",
@@ -236,6 +238,7 @@ def main(cfg: AblationConfig, executor: LocalExecutor | RayExecutor | None = Non
             "config": {"seeds": list(cfg.seeds), "base": base.to_dict(), "variants": [v.name for v in variants]},
             "results": results,
             "wall_seconds": wall,
+            "cell_seconds": cell_seconds,
         },
     )
     return out

@@ -74,7 +74,13 @@ def merge(cfg: BenchmarkConfig, wall_seconds: float | None = None) -> Path:
         numbing = json.loads((out / "numbing.json").read_text(encoding="utf-8"))
     summary = summarize(cells, cfg)
     threads = torch.get_num_threads()
-    wall = f", wall time {wall_seconds / 60:.1f} min on {threads} thread(s)" if wall_seconds is not None else ""
+    cell_seconds = sum(float(c.get("seconds") or 0.0) for c in cells)
+    wall = (
+        f", wall time of this call {wall_seconds / 60:.1f} min on {threads} thread(s)"
+        if wall_seconds is not None
+        else ""
+    )
+    wall += f"; the cells took {cell_seconds / 60:.1f} min in all (a resumed run reuses finished cells)"
     header = (
         f"# Uncertainty benchmark\n\nseeds {list(cfg.seeds)}, families {list(cfg.families)}, {cfg.image_size} px, "
         f"{cfg.train_frames} training frames, {cfg.iterations} iterations, preset {cfg.preset}, backbone "
@@ -88,6 +94,7 @@ def merge(cfg: BenchmarkConfig, wall_seconds: float | None = None) -> Path:
         "cells": cells,
         "numbing": numbing,
         "wall_seconds": wall_seconds,
+        "cell_seconds": cell_seconds,
     }
     atomic_write_json(out / "results.json", results)
     logger.info("wrote %s and %s", out / "results.json", out / "tables.md")
