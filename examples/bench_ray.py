@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import time
 from pathlib import Path
@@ -20,7 +21,7 @@ from pathlib import Path
 from reloc.benchmark import BenchmarkConfig, main
 from reloc.benchmark.executors import LocalExecutor, make_executor
 from reloc.io import atomic_write_json
-from reloc.runtime import set_threads
+from reloc.runtime import THREADS_ENV, set_threads
 
 
 def _cells(out: Path) -> dict:
@@ -33,6 +34,9 @@ def _cells(out: Path) -> dict:
 
 def run(seeds: tuple[int, ...], out: Path) -> dict:
     shutil.rmtree(out, ignore_errors=True)
+    # one intra-op thread on both sides: the local stage reads CVAE_RELOC_THREADS (all cores when unset), and
+    # torch's CPU reductions round differently on 1 and 2 threads, so the cells would differ in the last digits
+    os.environ[THREADS_ENV] = "1"
     set_threads(1)
     base = BenchmarkConfig.named("quick", seeds=seeds, numbing=False, store_frames=False)
     t0 = time.perf_counter()

@@ -2,7 +2,8 @@
 
     python examples/export_results.py --benchmark outputs/benchmark --ablation outputs/ablation
 
-From a benchmark folder (``reloc benchmark --backbones ...``): ``comparison.md/json`` and, per backbone,
+From a benchmark folder (``reloc benchmark --backbones ...``): ``comparison.md`` and ``comparison.json`` (the
+targets; the summaries are in the backbones' files) and, per backbone,
 ``tables.md`` and ``summary.json`` (configuration, per-seed values of every aggregated number, the pixel
 novelty of every axis, the numbing sweeps; the per-frame data stay in ``outputs``). From an ablation
 folder: ``ablation.md`` and ``ablation.json`` without per-frame data.
@@ -24,9 +25,12 @@ def _strip_frames(cell: dict) -> dict:
 
 def export_benchmark(src: Path, dst: Path) -> None:
     dst.mkdir(parents=True, exist_ok=True)
-    for name in ("comparison.md", "comparison.json"):
-        if (src / name).is_file():
-            shutil.copyfile(src / name, dst / name)
+    if (src / "comparison.md").is_file():
+        shutil.copyfile(src / "comparison.md", dst / "comparison.md")
+    if (src / "comparison.json").is_file():  # without the summaries: each backbone's summary.json has them
+        blob = json.loads((src / "comparison.json").read_text(encoding="utf-8"))
+        blob.pop("summaries", None)
+        atomic_write_json(dst / "comparison.json", blob)
     folders = [p for p in sorted(src.iterdir()) if (p / "results.json").is_file()] or [src]
     for folder in folders:
         results = json.loads((folder / "results.json").read_text(encoding="utf-8"))

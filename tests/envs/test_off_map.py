@@ -1,9 +1,10 @@
 """With the bundled model, uncertainty rises away from the mapped trajectory (statistical tests).
 
-Measured on the bundled corridor CVAE (landmarks 0, N = M = 32; see README "Uncertainty by
-distance"): the median uncertainty rises once yaw exceeds ~0.8 rad and peaks around 1.6 rad; at
-~pi it falls back because the corridor looks the same backwards (its 180 degree symmetry maps the
-view onto the mapped trajectory's). Lateral and height offsets barely move the median.
+Measured on the bundled corridor CVAE (ImageNet EfficientNet-Lite0 features, landmarks 0, N = M = 32;
+see README "Uncertainty by distance"): the median uncertainty rises from about -3 nats on the map to the
+observation's clip (1e5) by yaw 0.4 rad, pitch 0.3 rad, a lateral offset of 0.5 m and light scale 0.15;
+height offsets move it in some placements only. (With the random-feature model of version 0.1 only yaw
+and darkness rose.)
 
 The assertions are scale-free (AUROC, Spearman rho, the share above the on-map median), with
 margins, over fixed seeds: they hold for any CVAE bundled in ``envs/assets`` whose uncertainty
@@ -67,3 +68,13 @@ def test_distance_to_map_is_reported_and_grows(env):
     _, rot = env.reset(seed=0, options={"ood_family": "yaw", "level": 1.2})
     assert on["distance_to_map_m"] < 0.3 and off["distance_to_map_m"] > 0.8
     assert rot["distance_to_map_deg"] > 60
+
+
+@pytest.mark.parametrize(("family", "far_level"), [("lateral", 1.0), ("pitch", 0.5), ("light", 0.15)])
+def test_every_distinguishable_axis_is_more_uncertain_far_off_the_map(env, family, far_level):
+    """3 seeds x 6 placements each side: on the map against the axis's farthest level."""
+    for seed in range(3):
+        on = _uncertainties(env, family, 1.0 if family == "light" else 0.0, 200 + seed, 6)
+        off = _uncertainties(env, family, far_level, 200 + seed, 6)
+        score = auroc(np.r_[on, off], np.r_[np.zeros(len(on)), np.ones(len(off))])
+        assert score > 0.8, (family, seed, score, np.median(on), np.median(off))
