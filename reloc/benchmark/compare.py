@@ -82,9 +82,7 @@ def _far_signal_auroc(method_summary: dict, signal: Sequence[str]) -> float | No
     return float(np.mean(vals)) if vals else None
 
 
-def target_rows(
-    summaries: dict[str, dict], methods: Sequence[str] = ("cvae", "cvae-ensemble")
-) -> list[dict[str, Any]]:
+def target_rows(summaries: dict[str, dict], methods: Sequence[str] = ("cvae", "cvae-ensemble")) -> list[dict[str, Any]]:
     """Per backbone, family and method: the numbers behind :data:`TARGETS` and whether each is met.
 
     ``cvae-ensemble``'s uncertainty is its epistemic term (the mutual information). ``auroc_signal`` pools
