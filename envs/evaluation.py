@@ -36,6 +36,7 @@ __all__ = [
     "start_seed",
     "evaluate_on_starts",
     "bootstrap_interval",
+    "episode_stats",
     "paired_difference_interval",
     "summarize_episodes",
 ]
@@ -217,6 +218,17 @@ def paired_difference_interval(
     return (float(d.mean()) if d.size else math.nan), lo, hi
 
 
+def episode_stats(records: Sequence[EpisodeRecord]) -> dict[str, float]:
+    """Mean return and length, median final uncertainty and errors of ``records`` (at least one)."""
+    return {
+        "mean_return": float(np.mean([r.episode_return for r in records])),
+        "mean_length": float(np.mean([r.length for r in records])),
+        "final_uncertainty_median": float(np.median([r.final_uncertainty for r in records])),
+        "final_t_err_m_median": float(np.median([r.final_t_err_m for r in records])),
+        "final_r_err_deg_median": float(np.median([r.final_r_err_deg for r in records])),
+    }
+
+
 def summarize_episodes(
     records: Iterable[EpisodeRecord], *, level: float = 0.95, n_resamples: int = 2000, seed: int = 0
 ) -> list[dict[str, Any]]:
@@ -242,11 +254,7 @@ def summarize_episodes(
                     "success_rate": float(np.mean(success)),
                     "success_low": lo,
                     "success_high": hi,
-                    "mean_return": float(np.mean([r.episode_return for r in sel])),
-                    "mean_length": float(np.mean([r.length for r in sel])),
-                    "final_uncertainty_median": float(np.median([r.final_uncertainty for r in sel])),
-                    "final_t_err_m_median": float(np.median([r.final_t_err_m for r in sel])),
-                    "final_r_err_deg_median": float(np.median([r.final_r_err_deg for r in sel])),
+                    **episode_stats(sel),
                 }
             )
     return rows

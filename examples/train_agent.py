@@ -48,6 +48,7 @@ from envs.evaluation import (
     EpisodeRecord,
     EpisodeTracker,
     bootstrap_interval,
+    episode_stats,
     evaluate_on_starts,
     paired_difference_interval,
     summarize_episodes,
@@ -241,11 +242,7 @@ def _pooled_row(records: Sequence[EpisodeRecord], agent: str, family: str) -> di
         "success_rate": float(np.mean(per_start)),
         "success_low": lo,
         "success_high": hi,
-        "mean_return": float(np.mean([r.episode_return for r in records])),
-        "mean_length": float(np.mean([r.length for r in records])),
-        "final_uncertainty_median": float(np.median([r.final_uncertainty for r in records])),
-        "final_t_err_m_median": float(np.median([r.final_t_err_m for r in records])),
-        "final_r_err_deg_median": float(np.median([r.final_r_err_deg for r in records])),
+        **episode_stats(records),
     }
 
 

@@ -75,6 +75,10 @@ def _mean(stats: dict | None) -> float | None:
     return None if not stats else stats.get("mean")
 
 
+def _met(value: float | None, threshold: float | None) -> bool | None:
+    return None if value is None or threshold is None else bool(value >= threshold)
+
+
 def _far_signal_auroc(method_summary: dict, signal: Sequence[str]) -> float | None:
     """Mean over the signal axes of the far-half AUROC (each axis: mean over seeds)."""
     vals = [_mean(method_summary["axes"][a]["auroc_ood_far"]) for a in signal if a in method_summary.get("axes", {})]
@@ -102,9 +106,6 @@ def target_rows(summaries: dict[str, dict], methods: Sequence[str] = ("cvae", "c
                 bpn_pooled = _mean(bpn.get("auroc_distinguishable")) if bpn else None
                 bpn_far = _far_signal_auroc(bpn, signal) if bpn else None
 
-                def met(value, threshold):
-                    return None if value is None or threshold is None else bool(value >= threshold)
-
                 row = {
                     "backbone": label,
                     "family": family,
@@ -115,11 +116,11 @@ def target_rows(summaries: dict[str, dict], methods: Sequence[str] = ("cvae", "c
                     "auroc_far_signal": far,
                     "bpn_auroc_signal": bpn_pooled,
                     "bpn_auroc_far_signal": bpn_far,
-                    "rho_met": met(rho, TARGETS["spearman_translation_signal_axes"]),
-                    "auroc_met": met(pooled, TARGETS["auroc"]),
-                    "auroc_far_met": met(far, TARGETS["auroc"]),
-                    "at_least_bpn": met(pooled, bpn_pooled),
-                    "at_least_bpn_far": met(far, bpn_far),
+                    "rho_met": _met(rho, TARGETS["spearman_translation_signal_axes"]),
+                    "auroc_met": _met(pooled, TARGETS["auroc"]),
+                    "auroc_far_met": _met(far, TARGETS["auroc"]),
+                    "at_least_bpn": _met(pooled, bpn_pooled),
+                    "at_least_bpn_far": _met(far, bpn_far),
                 }
                 if family == "room":
                     row["room_not_inverted"] = None if pooled is None else bool(pooled > TARGETS["room_auroc"])

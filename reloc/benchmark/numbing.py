@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 
 from reloc.benchmark.cell import Cell, uses_shared_features
 from reloc.benchmark.config import BenchmarkConfig
+from reloc.benchmark.tables import mean_std  # 'n/a' where a correlation is undefined (None, NaN)
 from reloc.evaluation.axes import finite_uncertainty, frame_errors
 from reloc.evaluation.plots import save_figure
 from reloc.methods.base import UncertaintyMethod
@@ -153,13 +154,6 @@ def plot_numbing(result: dict, path: Path) -> Path:
     return save_figure(fig, path)
 
 
-def _fmt(value) -> str:
-    """A correlation for a table: 'n/a' where it is undefined (None or NaN, e.g. one sample)."""
-    if value is None or value != value:
-        return "n/a"
-    return f"{value:.2f}"
-
-
 def numbing_table(numbing: dict) -> str:
     """Markdown: where each method's uncertainty stops growing, and rho before/after filtering."""
     lines = [
@@ -172,7 +166,7 @@ def numbing_table(numbing: dict) -> str:
             unit = r["distance_unit"].replace("|", "\\|")  # a literal pipe would split the Markdown cell
             sat = "keeps growing" if pm["saturates_at"] is None else f"{pm['saturates_at']:.2f} {unit}"
             lines.append(
-                f"| {axis} | {name} | {sat} | {_fmt(pm['spearman_translation'])} | "
-                f"{_fmt(pm['spearman_translation_filtered'])} ({pm['numbing_n_kept']}/{pm['n']}) |"
+                f"| {axis} | {name} | {sat} | {mean_std([pm['spearman_translation']])} | "
+                f"{mean_std([pm['spearman_translation_filtered']])} ({pm['numbing_n_kept']}/{pm['n']}) |"
             )
     return "\n".join(lines)
