@@ -12,7 +12,6 @@ data, features and metrics are exactly the benchmark's. Results per (variant, se
 
 from __future__ import annotations
 
-import json
 import logging
 import re
 import time
@@ -25,6 +24,7 @@ import numpy as np
 
 from reloc.benchmark.config import BenchmarkConfig
 from reloc.benchmark.executors import Job, LocalExecutor, RayExecutor
+from reloc.benchmark.run import load_cell
 from reloc.benchmark.tables import axis_kinds, distinguishable_auroc, mean_std
 from reloc.io import atomic_write_json, atomic_write_text, check_output_dir
 from reloc.runtime import set_threads
@@ -199,11 +199,10 @@ def main(cfg: AblationConfig, executor: LocalExecutor | RayExecutor | None = Non
         for seed in cfg.seeds:
             key = f"{v.slug}_s{seed}"
             path = out / "cells" / f"{key}.json"
-            if cfg.resume and path.is_file():
-                loaded = json.loads(path.read_text(encoding="utf-8"))
-                if loaded.get("config_digest") == vcfg.cell_digest():
-                    cells[key] = loaded
-                    continue
+            loaded = load_cell(path, vcfg) if cfg.resume else None  # same configuration, readable
+            if loaded is not None:
+                cells[key] = loaded
+                continue
             jobs.append(Job(key, vcfg, v.family, seed))
 
     def write(job: Job, cell: dict) -> None:
