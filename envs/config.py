@@ -84,6 +84,8 @@ class EnvConfig:
     yfov_deg: float | None = None
     device: str = "cpu"
     torch_threads: int | None = None
+    inference_threads: int | None = None
+    fuse_backbone: bool = True
     render_backend: str = "lean"
 
     def __post_init__(self) -> None:
@@ -131,6 +133,14 @@ class EnvConfig:
             raise ValueError(f"device must be 'cpu', 'cuda', 'cuda:N' or 'auto', got {self.device!r}")
         if self.torch_threads is not None:
             s(self, "torch_threads", _int_in("torch_threads", self.torch_threads, 1, 1024))
+        if self.inference_threads is not None:
+            s(self, "inference_threads", _int_in("inference_threads", self.inference_threads, 1, 256))
+            if self.inference_threads > 1 and self.torch_threads not in (None, 1):
+                raise ValueError(
+                    f"inference_threads={self.inference_threads} runs one torch intra-op thread per inference "
+                    f"thread; torch_threads={self.torch_threads} would oversubscribe the cores (leave it unset or 1)"
+                )
+        _flag("fuse_backbone", self.fuse_backbone)
         if self.render_backend not in RENDER_BACKENDS:
             raise ValueError(f"render_backend must be one of {list(RENDER_BACKENDS)}, got {self.render_backend!r}")
 

@@ -7,6 +7,14 @@ from its own torch generator (a list of generators into the CVAE, see :mod:`relo
 from that camera's ``np_random`` at each reset, so camera i of a vector env equals a single env
 seeded the same way (up to the rounding of batched kernels).
 
+With ``inference_threads = W > 1`` (CPU only) the k images are split into W contiguous chunks whose
+backbone and scoring run concurrently, one chunk in the calling thread and the others in W - 1 threads of
+a pool, each with one torch intra-op thread (the process is set to one). EfficientNet's depthwise
+convolutions and the small kernels of the scoring scale poorly over intra-op threads (2 threads: 1.3-1.5×
+on 2 cores), while independent chunks scale with the cores (``examples/bench_env.py`` measures both). A
+camera's draws come from its own generator, so a chunked step equals an unchunked one up to the
+rounding of the batch size.
+
 State per camera: centre (3,), yaw / pitch / roll (rad), light scale, the previous uncertainty
 (for the rewards) and the last frame (for ``render()``).
 """
@@ -16,6 +24,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
@@ -45,10 +54,16 @@ class RelocCore:
     def __init__(self, cfg: EnvConfig, num_envs: int) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        self.threads = configure_threads(cfg.torch_threads)  # first: before any torch work in a worker
+        self.inference_threads = W = cfg.inference_threads or 1
+        # first: before any torch work in a worker; chunked inference runs one intra-op thread per chunk
+        self.threads = configure_threads(1 if W > 1 else cfg.torch_threads)
         self.cfg = cfg
         self.num_envs = K = int(num_envs)
         self.setup = setup = load_setup(cfg)
+        if W > 1 and setup.device.type != "cpu":
+            raise ValueError(f"inference_threads={W} is a CPU option; the model runs on {setup.device}")
+        self._pool: ThreadPoolExecutor | None = None  # created at the first chunked step
+        self._warned_threads = False
         self.model = setup.model
         self.scene = make_scene(
             setup.scene_family, seed=setup.scene_seed, lighting=setup.lighting, **setup.scene_params
@@ -123,15 +138,6 @@ class RelocCore:
         """The k views (k, H, W, 3) uint8 in one ``render_many`` call (one light scale per view)."""
         return self.renderer.render_many(self.scene, world_from_cam, light_scale=np.asarray(light_scale, dtype=float))
 
-    def _tick(self, phase: str, t0: float) -> float:
-        t1 = time.perf_counter()
-        if self.timings is not None:
-            if phase in ("backbone", "scoring") and self.setup.device.type == "cuda":
-                torch.cuda.synchronize(self.setup.device)
-                t1 = time.perf_counter()
-            self.timings[phase] = self.timings.get(phase, 0.0) + (t1 - t0)
-        return t1
-
     @torch.no_grad()
     def observe(self, idx: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         """Render, localize and score cameras ``idx`` (k,). -> (observation, info) entries of shape (k, ...).
@@ -139,22 +145,14 @@ class RelocCore:
         ``info`` lacks ``collision`` (the caller knows it); ``success`` is computed here.
         """
         idx = np.asarray(idx, dtype=np.int64)
-        t = time.perf_counter()
+        t0 = time.perf_counter()
         T = self.world_from_cam(idx)
         light = self.light_scale[idx].copy()
         images = self._render(T, light)
-        t = self._tick("render", t)
-        feats = self.model.features(images)
-        t = self._tick("backbone", t)
+        if self.timings is not None:
+            self.timings["render"] = self.timings.get("render", 0.0) + (time.perf_counter() - t0)
+        score, samples, log_lik = self._infer(images, [self.generators[i] for i in idx])
         cfg = self.cfg
-        score, samples, log_lik = self.model.epistemic_score(
-            features=feats,
-            n=cfg.n_samples,
-            m=cfg.m_samples,
-            generator=[self.generators[i] for i in idx],
-            return_samples=True,
-        )
-        t = self._tick("scoring", t)
         score = score.to("cpu", torch.float64).numpy()
         uncertainty = uncertainty_from_score(score)
         obs, info = summarize(samples, T, self.t_lo, self.t_hi, self._spread_high)
@@ -179,6 +177,57 @@ class RelocCore:
         )
         self._remember(idx, images, samples, log_lik, info)
         return obs, info
+
+    def _infer(
+        self, images: np.ndarray, generators: list[torch.Generator]
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Backbone and scoring of k images (k, H, W, 3). -> score (k,), samples (k, N, 4, 4), log-lik (k, N).
+
+        In ``inference_threads`` chunks when there are more than one (see the module docstring); the
+        timings then add each phase's mean over the chunks (close to its share of the wall time)."""
+        bounds = np.linspace(0, len(images), min(self.inference_threads, len(images)) + 1).round().astype(int)
+        chunks = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+        if len(chunks) == 1:
+            parts = [self._infer_chunk(images, generators)]
+        else:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(
+                    self.inference_threads - 1,
+                    thread_name_prefix="cvae-reloc-inference",
+                    initializer=torch.set_num_threads,  # per thread: OpenMP and MKL keep one pool per caller
+                    initargs=(1,),
+                )
+            if torch.get_num_threads() != 1 and not self._warned_threads:
+                self._warned_threads = True
+                logger.warning(
+                    "torch's intra-op threads were set to %d after the env set them to 1 for inference_threads=%d; "
+                    "the inference threads now oversubscribe the cores",
+                    torch.get_num_threads(),
+                    self.inference_threads,
+                )
+            futures = [self._pool.submit(self._infer_chunk, images[c], generators[c]) for c in chunks[1:]]
+            parts = [self._infer_chunk(images[chunks[0]], generators[chunks[0]])]
+            parts += [f.result() for f in futures]
+        if self.timings is not None:
+            for j, phase in enumerate(("backbone", "scoring")):
+                self.timings[phase] = self.timings.get(phase, 0.0) + sum(p[3][j] for p in parts) / len(parts)
+        return tuple(torch.cat([p[j] for p in parts]) for j in range(3))
+
+    @torch.no_grad()
+    def _infer_chunk(self, images: np.ndarray, generators: list[torch.Generator]):
+        """-> (score, samples, log_lik, (backbone seconds, scoring seconds)) of one chunk."""
+        cuda = self.setup.device.type == "cuda" and self.timings is not None
+        t0 = time.perf_counter()
+        feats = self.model.features(images)
+        if cuda:
+            torch.cuda.synchronize(self.setup.device)
+        t1 = time.perf_counter()
+        score, samples, log_lik = self.model.epistemic_score(
+            features=feats, n=self.cfg.n_samples, m=self.cfg.m_samples, generator=generators, return_samples=True
+        )
+        if cuda:
+            torch.cuda.synchronize(self.setup.device)
+        return score, samples, log_lik, (t1 - t0, time.perf_counter() - t1)
 
     def _remember(self, idx, images, samples, log_lik, info) -> None:
         self._last_images[idx] = images
@@ -222,5 +271,8 @@ class RelocCore:
         # The GL renderer is process-wide (pyrender's delete() tears down the shared EGL display), so
         # closing only drops references; closing twice is harmless.
         self._renderer = None
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
         self.observed[:] = False
         self.closed = True

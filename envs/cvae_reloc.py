@@ -150,7 +150,8 @@ class CVAERelocEnv(gym.Env):
     include_image=False, continuous=False, reward="confident_correct", start="ood",
     start_families=None, move_step=0.25, turn_step_deg=15.0, pitch_step_deg=10.0, success_t_m=0.5, success_r_deg=10.0,
     confident_uncertainty=None, uncertainty_gain=0.1, step_cost=0.01, success_bonus=1.0,
-    yfov_deg=None, device="cpu", torch_threads=None, render_backend="lean", render_mode=None)``, checked by
+    yfov_deg=None, device="cpu", torch_threads=None, inference_threads=None, fuse_backbone=True,
+    render_backend="lean", render_mode=None)``, checked by
     :class:`envs.config.EnvConfig` (``ValueError`` naming the argument and the allowed values):
 
     * ``checkpoint=None`` uses the bundled model; ``None`` scene arguments take the checkpoint's
@@ -165,6 +166,13 @@ class CVAERelocEnv(gym.Env):
       device: on NVIDIA EGL pick it with ``EGL_DEVICE_ID``).
     * ``torch_threads``: torch intra-op threads of the process (``None``: 1 in an ``AsyncVectorEnv``
       worker, otherwise unchanged).
+    * ``inference_threads``: for the batched vector env on CPU, split the K cameras into this many
+      chunks whose backbone and scoring run concurrently, one intra-op thread each; it sets the
+      process's torch threads to 1 (``None``/1: one batch, ``torch_threads`` threads). On 2 cores,
+      ``inference_threads=2`` is the fastest setting measured (``examples/bench_env.py``).
+    * ``fuse_backbone``: run the model's frozen backbone with its BatchNorm folded into the
+      convolutions (:func:`reloc.backbones.fuse_for_inference`; the same features up to float
+      rounding, about 3e-6 relative, checked when the env loads); ``False`` runs it as trained.
     * ``render_backend``: ``"lean"`` (default, synth_scenes' fast renderer) or ``"pyrender"`` (its PBR
       path; other pixels, so use it with a model trained on it).
 

@@ -12,6 +12,9 @@ request), and env i equals a single env seeded the same way up to the rounding o
 (``tests/envs/test_vector.py`` states the tolerance). Episodes are truncated after
 ``max_episode_steps`` (100, the registered value, when made by ``gym.make_vec``).
 
+On CPU, ``inference_threads=<cores>`` runs chunks of the batch in parallel threads with one intra-op
+thread each (:mod:`envs.core`), the fastest setting ``examples/bench_env.py`` measured on 2 cores.
+
 For Stable-Baselines3, wrap it with :class:`envs.sb3.SB3VecEnv` (``AutoresetMode.SAME_STEP``).
 """
 

@@ -1,11 +1,14 @@
 """Environment throughput benchmark: env-steps/s of CVAEReloc-v0 as RL users run it (prints JSON + Markdown).
 
-    python examples/bench_env.py [--sizes 64 128] [--seconds 6] [--threads 1] [--out bench_env.json]
+    python examples/bench_env.py [--sizes 64 128] [--seconds 6] [--threads 1] [--repeats 3] [--out bench_env.json]
 
 In one run, on this machine, at N = M = 32 and each image size: env-steps/s of the single env, a
 ``SyncVectorEnv`` of K = 8 single envs, an ``AsyncVectorEnv`` of 2 worker processes (one intra-op
-thread each) and the batched vector env (``vector_entry_point``) at K = 8 and 32, with random
-actions; the share of a step spent in render / backbone / scoring / the rest (measured inside the
+thread each) and the batched vector env (``vector_entry_point``) at K = 8 and 32, with the main
+process's intra-op threads and with ``inference_threads`` = one per core (chunks of the batch in
+parallel threads, one intra-op thread each), with random actions; at the largest size also the single
+and the batched env with the backbone as trained (``fuse_backbone=False``) and, unless
+``--no-pyrender``, with pyrender's PBR renderer; the share of a step spent in render / backbone / scoring / the rest (measured inside the
 steps, :attr:`envs.core.RelocCore.timings`); and the achieved GFLOP/s of the backbone and of the
 CVAE scoring (FLOPs counted by ``torch.utils.flop_counter``) against this machine's fp32 matmul peak
 measured in the same run (best of 2048^3 and 1024^3 GEMMs on the same threads). The ratios of the
@@ -19,7 +22,6 @@ import json
 import logging
 import os
 import time
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -28,6 +30,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 import envs  # noqa: F401  (registers CVAEReloc-v0)
 from envs.core import PHASES
+from reloc.io import atomic_write_json, check_output_file
 from reloc.runtime import set_threads
 
 logger = logging.getLogger("bench_env")
@@ -60,8 +63,10 @@ def _run(step, reset, k: int, seconds: float, min_steps: int) -> tuple[float, in
     return calls * k / (time.perf_counter() - t0), calls
 
 
-def bench_single(size: int, seconds: float, backend: str = "lean") -> dict:
-    env = gym.make("CVAEReloc-v0", image_size=size, n_samples=N, m_samples=M, render_backend=backend)
+def bench_single(size: int, seconds: float, backend: str = "lean", fuse: bool = True) -> dict:
+    env = gym.make(
+        "CVAEReloc-v0", image_size=size, n_samples=N, m_samples=M, render_backend=backend, fuse_backbone=fuse
+    )
     rng = np.random.default_rng(0)
     core = env.unwrapped.core
 
@@ -76,7 +81,8 @@ def bench_single(size: int, seconds: float, backend: str = "lean") -> dict:
     t0 = time.perf_counter()
     rate, calls = _run(step, lambda: None, 1, seconds, 10)
     wall = time.perf_counter() - t0
-    out = {"mode": "single", "K": 1, "env_steps_per_s": rate, "backend": backend, **_shares(core.timings, wall)}
+    out = {"mode": "single", "K": 1, "env_steps_per_s": rate, "backend": backend, "fused": fuse}
+    out.update(_shares(core.timings, wall))
     env.close()
     return out
 
@@ -106,7 +112,10 @@ def bench_async(size: int, workers: int, seconds: float) -> dict:
     return {"mode": "async", "K": workers, "env_steps_per_s": rate, "worker_threads": list(threads)}
 
 
-def bench_batched(size: int, k: int, seconds: float, backend: str = "lean") -> dict:
+def bench_batched(
+    size: int, k: int, seconds: float, backend: str = "lean", fuse: bool = True, inference_threads: int | None = None
+) -> dict:
+    threads = torch.get_num_threads()
     vec = gym.make_vec(
         "CVAEReloc-v0",
         num_envs=k,
@@ -115,6 +124,8 @@ def bench_batched(size: int, k: int, seconds: float, backend: str = "lean") -> d
         n_samples=N,
         m_samples=M,
         render_backend=backend,
+        fuse_backbone=fuse,
+        inference_threads=inference_threads,
     )
     core = vec.unwrapped.core
     vec.reset(seed=0)
@@ -123,9 +134,12 @@ def bench_batched(size: int, k: int, seconds: float, backend: str = "lean") -> d
     t0 = time.perf_counter()
     rate, calls = _run(lambda: vec.step(vec.action_space.sample()), lambda: None, k, seconds, 3)
     wall = time.perf_counter() - t0
-    out = {"mode": "batched", "K": k, "env_steps_per_s": rate, "backend": backend, **_shares(core.timings, wall)}
+    out = {"mode": "batched", "K": k, "env_steps_per_s": rate, "backend": backend, "fused": fuse}
+    out["inference_threads"] = inference_threads or 1
+    out.update(_shares(core.timings, wall))
     out["ms_per_env_step"] = {p: 1000 * core.timings.get(p, 0.0) / (calls + 2) / k for p in PHASES}
     vec.close()
+    set_threads(threads)  # inference_threads > 1 set the process to one intra-op thread
     return out
 
 
@@ -136,8 +150,12 @@ def _shares(timings: dict, wall: float) -> dict:
 
 
 @torch.no_grad()
-def compute_efficiency(k: int, peak: float, repeats: int = 3) -> dict:
-    """GFLOP/s of the backbone and the scoring at batch ``k`` (bundled model, random inputs)."""
+def compute_efficiency(k: int, peak: float, repeats: int = 5) -> dict:
+    """GFLOP/s of the backbone and the scoring at batch ``k`` (bundled model, random inputs), against the
+    larger of ``peak`` (the run's start) and the matmul peak measured again right before (a shared host's
+    speed drifts over a run: the fractions are then conservative)."""
+    peak_start, peak_now = peak, matmul_peak_gflops(torch.get_num_threads())
+    peak = max(peak_start, peak_now)
     env = gym.make("CVAEReloc-v0", n_samples=N, m_samples=M)
     model = env.unwrapped.model
     S = model.config.image_size
@@ -172,6 +190,7 @@ def compute_efficiency(k: int, peak: float, repeats: int = 3) -> dict:
     return {
         "batch": k,
         "matmul_peak_gflops": peak,
+        "matmul_peak_gflops_at_start_and_here": [peak_start, peak_now],
         "backbone_gflop_per_image": backbone_flops / k / 1e9,
         "backbone_gflops": gf_b,
         "backbone_fraction_of_peak": gf_b / peak,
@@ -183,31 +202,39 @@ def compute_efficiency(k: int, peak: float, repeats: int = 3) -> dict:
     }
 
 
+def _range(r: dict) -> str:
+    return f" ({r['min']:.0f}-{r['max']:.0f})" if len(r.get("rounds", ())) > 1 else ""
+
+
 def markdown(rows: list[dict], eff: dict, threads: int) -> str:
     lines = [
-        f"CVAEReloc-v0, N = M = {N}, {threads} intra-op thread(s) in the main process, {os.cpu_count()} cores",
+        f"CVAEReloc-v0, N = M = {N}, {threads} intra-op thread(s) in the main process, {os.cpu_count()} cores; "
+        "env-steps/s: median of the interleaved rounds (range)",
         "",
-        "| size | mode | K | renderer | env-steps/s | render | backbone | scoring | rest |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| size | mode | K | inference threads | backbone | renderer | env-steps/s | render | backbone | scoring | rest |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         sh = r.get("share")
         parts = " | ".join(f"{100 * sh[p]:.0f} %" for p in (*PHASES, "rest")) if sh else " | | | "
-        backend = r.get("backend", "lean")
-        lines.append(f"| {r['size']} | {r['mode']} | {r['K']} | {backend} | {r['env_steps_per_s']:.1f} | {parts} |")
+        backend, fused = r.get("backend", "lean"), "fused" if r.get("fused", True) else "as trained"
+        lines.append(
+            f"| {r['size']} | {r['mode']} | {r['K']} | {r.get('inference_threads', '')} | {fused} | {backend} | "
+            f"{r['env_steps_per_s']:.1f}{_range(r)} | {parts} |"
+        )
     for size in sorted({r["size"] for r in rows}):
-        get = {
-            (r["mode"], r["K"]): r["env_steps_per_s"]
-            for r in rows
-            if r["size"] == size and r.get("backend", "lean") == "lean"
-        }
-        b32 = get.get(("batched", 32))
-        if b32:
-            lines.append(
-                f"\n{size}²: batched K=32 / single = {b32 / get[('single', 1)]:.2f}x (target >= 3), "
-                f"/ async 2 workers = {b32 / get[('async', 2)]:.2f}x (target >= 2), "
-                f"{b32:.1f} env-steps/s (target >= 100 at 128²)"
-            )
+        # the default configuration of each mode: lean renderer, fused backbone
+        default = [r for r in rows if r["size"] == size and r.get("backend") in (None, "lean") and r.get("fused", True)]
+        single = next(r["env_steps_per_s"] for r in default if r["mode"] == "single")
+        async2 = next(r["env_steps_per_s"] for r in default if r["mode"] == "async")
+        for r in default:
+            if r["mode"] == "batched" and r["K"] == 32:
+                b32 = r["env_steps_per_s"]
+                lines.append(
+                    f"\n{size}², batched K=32 with {r['inference_threads']} inference thread(s): / single = "
+                    f"{b32 / single:.2f}x (target >= 3), / async 2 workers = {b32 / async2:.2f}x (target >= 2), "
+                    f"{b32:.1f} env-steps/s (target >= 100 at 128²)"
+                )
     lines.append(
         f"\nCompute at batch {eff['batch']}: fp32 matmul peak {eff['matmul_peak_gflops']:.0f} GFLOP/s; backbone "
         f"{eff['backbone_gflops']:.0f} GFLOP/s ({100 * eff['backbone_fraction_of_peak']:.0f} %, "
@@ -218,40 +245,62 @@ def markdown(rows: list[dict], eff: dict, threads: int) -> str:
     return "\n".join(lines)
 
 
+def configurations(sizes, compare_pyrender: bool) -> list[tuple]:
+    """(size, bench function, args, keyword arguments) of every row, in the order of a round."""
+    W = os.cpu_count() or 1  # one inference thread per core
+    rows = []
+    for size in sizes:
+        rows += [
+            (size, bench_single, (), {}),
+            (size, bench_sync, (8,), {}),
+            (size, bench_async, (2,), {}),
+            (size, bench_batched, (8,), {}),
+            (size, bench_batched, (32,), {}),
+            (size, bench_batched, (8,), {"inference_threads": W}),
+            (size, bench_batched, (32,), {"inference_threads": W}),
+        ]
+    big = max(sizes)  # the backbone as trained (unfused), and pyrender's PBR path
+    rows += [
+        (big, bench_single, (), {"fuse": False}),
+        (big, bench_batched, (32,), {"fuse": False}),
+        (big, bench_batched, (32,), {"fuse": False, "inference_threads": W}),
+    ]
+    if compare_pyrender:
+        rows += [(big, bench_single, (), {"backend": "pyrender"}), (big, bench_batched, (32,), {"backend": "pyrender"})]
+    return rows
+
+
 def main(
     sizes=(64, 128),
     seconds: float = 6.0,
     threads: int | None = 1,
     out: str | None = None,
     compare_pyrender: bool = True,
+    repeats: int = 3,
 ) -> dict:
+    """``repeats`` rounds over all configurations, interleaved (a slow spell of a shared host then
+    touches every row alike); a row reports the median round's env-steps/s and shares, and the range."""
+    if out:
+        check_output_file(out, "--out", suffix=".json")
     threads = set_threads(threads)
     peak = matmul_peak_gflops(threads)
+    confs = configurations(sizes, compare_pyrender)
+    runs: list[list[dict]] = [[] for _ in confs]
+    for r in range(repeats):
+        for j, (size, fn, args, kw) in enumerate(confs):
+            row = {"size": size, **fn(size, *args, seconds, **kw)}
+            logger.info("round %d/%d: %s", r + 1, repeats, row)
+            runs[j].append(row)
     rows = []
-    for size in sizes:
-        for fn, args in (
-            (bench_single, ()),
-            (bench_sync, (8,)),
-            (bench_async, (2,)),
-            (bench_batched, (8,)),
-            (bench_batched, (32,)),
-        ):
-            row = {"size": size, **fn(size, *args, seconds)}
-            logger.info("%s", row)
-            rows.append(row)
-    if compare_pyrender:  # the render share before the lean renderer (pyrender's PBR path), same run
-        for fn, args in ((bench_single, ()), (bench_batched, (32,))):
-            row = {"size": max(sizes), **fn(max(sizes), *args, seconds, "pyrender")}
-            logger.info("%s", row)
-            rows.append(row)
+    for rr in runs:
+        rates = sorted(x["env_steps_per_s"] for x in rr)
+        median = sorted(rr, key=lambda x: x["env_steps_per_s"])[(len(rr) - 1) // 2]
+        rows.append({**median, "rounds": [x["env_steps_per_s"] for x in rr], "min": rates[0], "max": rates[-1]})
     eff = compute_efficiency(32, peak)
-    result = {"threads": threads, "n_samples": N, "m_samples": M, "rows": rows, "compute": eff}
+    result = {"threads": threads, "n_samples": N, "m_samples": M, "repeats": repeats, "rows": rows, "compute": eff}
     result["markdown"] = markdown(rows, eff, threads)
     if out:
-        path = Path(out)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(result, indent=1))
-        os.replace(tmp, path)
+        atomic_write_json(out, result)
     return result
 
 
@@ -262,8 +311,14 @@ if __name__ == "__main__":
     ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads of the main process")
     ap.add_argument("--out", help="also write the JSON here")
     ap.add_argument("--no-pyrender", action="store_true", help="skip the rows with pyrender's PBR renderer")
+    ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds over all rows (median reported)")
     a = ap.parse_args()
+    if a.repeats < 1 or a.seconds <= 0:
+        ap.error("--repeats must be >= 1 and --seconds > 0")
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    res = main(tuple(a.sizes), a.seconds, a.threads, a.out, compare_pyrender=not a.no_pyrender)
+    try:
+        res = main(tuple(a.sizes), a.seconds, a.threads, a.out, compare_pyrender=not a.no_pyrender, repeats=a.repeats)
+    except ValueError as e:  # a bad --out
+        ap.exit(2, f"bench_env.py: error: {e}\n")
     print(json.dumps({k: v for k, v in res.items() if k != "markdown"}, indent=1))
     print(res["markdown"])

@@ -17,6 +17,13 @@ gives bit-identical features to the package's own definition (``efficientnet-lit
 classifies matplotlib's bundled photo ``grace_hopper.jpg`` as ImageNet class 652 "military uniform"
 (tested). timm's PyTorch-padded ``efficientnet_lite0`` with the same weights does not (it says "bow tie").
 
+:func:`fuse_for_inference` returns a frozen backbone's inference twin: every BatchNorm folded into the
+convolution before it and timm's TensorFlow-"same" convolutions padding into one preallocated buffer
+instead of ``F.pad``'s fill-then-copy. The same function up to float rounding (checked on a probe batch
+when it is built). In the env (EfficientNet-Lite0, 128 px, ``examples/bench_env.py --threads 1``) it cut
+the backbone's time per image 1.2x in the single env and 1.5x in the batched K = 32 env. The training
+and benchmark stages keep the backbone as trained, so their numbers stay reproducible.
+
 Downloads never happen silently offline: fetching ResNet-18 weights fails fast with
 :class:`PretrainedWeightsUnavailable` (a socket timeout bounds the attempt, and ``CVAE_RELOC_OFFLINE=1``
 forbids it); EfficientNet-Lite0's weights are a local file of an installed package.
@@ -24,13 +31,17 @@ forbids it); EfficientNet-Lite0's weights are a local file of an installed packa
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import logging
+import math
 import os
 import socket
+import sys
 from collections.abc import Callable
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 logger = logging.getLogger(__name__)
@@ -43,6 +54,8 @@ __all__ = [
     "EfficientNetLite0Features",
     "efficientnet_lite0_state_dict",
     "map_state_dict_by_order",
+    "fuse_for_inference",
+    "FUSE_RTOL",
 ]
 
 _IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -222,3 +235,94 @@ def backbone_fingerprint(module: nn.Module) -> str:
         h.update(k.encode())
         h.update(v.detach().to("cpu", torch.float32).contiguous().numpy().tobytes())
     return h.hexdigest()
+
+
+FUSE_RTOL = 1e-4
+"""Largest relative difference (max |fused - original| / max |original|) that :func:`fuse_for_inference`
+accepts on its probe batch; folding measured 3e-6 on EfficientNet-Lite0."""
+
+
+class _SamePaddedConv(nn.Module):
+    """A convolution with TensorFlow "same" padding (timm's ``Conv2dSame``) that writes its input into a
+    preallocated padded buffer (borders zeroed, interior copied once) instead of ``F.pad``'s fill of the
+    whole tensor and copy; same output."""
+
+    def __init__(self, conv: nn.Conv2d) -> None:
+        super().__init__()
+        self.conv = conv
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        c = self.conv
+        ih, iw = x.shape[-2:]
+        (kh, kw), (sh, sw), (dh, dw) = c.weight.shape[-2:], c.stride, c.dilation
+        ph = max((math.ceil(ih / sh) - 1) * sh + (kh - 1) * dh + 1 - ih, 0)
+        pw = max((math.ceil(iw / sw) - 1) * sw + (kw - 1) * dw + 1 - iw, 0)
+        if ph == 0 and pw == 0:
+            return F.conv2d(x, c.weight, c.bias, c.stride, 0, c.dilation, c.groups)
+        top, left = ph // 2, pw // 2
+        fmt = torch.channels_last if x.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
+        buf = torch.empty((x.shape[0], x.shape[1], ih + ph, iw + pw), dtype=x.dtype, device=x.device, memory_format=fmt)
+        buf[:, :, :top].zero_()
+        buf[:, :, top + ih :].zero_()
+        buf[:, :, top : top + ih, :left].zero_()
+        buf[:, :, top : top + ih, left + iw :].zero_()
+        buf[:, :, top : top + ih, left : left + iw] = x
+        return F.conv2d(buf, c.weight, c.bias, c.stride, 0, c.dilation, c.groups)
+
+
+def _fold_batchnorm(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> None:
+    """conv <- bn(conv(.)) in place: weight scaled per output channel, bias = shift (+ scaled old bias)."""
+    scale = bn.weight / torch.sqrt(bn.running_var + bn.eps) if bn.affine else 1 / torch.sqrt(bn.running_var + bn.eps)
+    shift = (bn.bias if bn.affine else 0) - bn.running_mean * scale
+    if conv.bias is not None:
+        shift = shift + conv.bias * scale
+    conv.weight = nn.Parameter((conv.weight * scale.view(-1, 1, 1, 1)).detach(), requires_grad=False)
+    conv.bias = nn.Parameter(shift.detach(), requires_grad=False)
+
+
+@torch.no_grad()
+def fuse_for_inference(backbone: nn.Module, probe: torch.Tensor, rtol: float = FUSE_RTOL) -> nn.Module:
+    """The inference twin of an eval-mode backbone (a new module; ``backbone`` is left as it is).
+
+    Folds every BatchNorm2d that its parent registers right after a Conv2d (the order in which the
+    torchvision and timm backbones apply them; timm's BatchNormAct2d keeps its activation) and swaps
+    timm's ``Conv2dSame`` for :class:`_SamePaddedConv`. ``probe`` (B, 3, H, W): a batch on which the
+    twin must reproduce the original within ``rtol`` (relative to the output's largest magnitude); a
+    module whose forward order differs from its registration order fails that check with ``ValueError``.
+    """
+    if backbone.training:
+        raise ValueError("fuse_for_inference needs a backbone in eval mode (BatchNorm with running statistics)")
+    fused = copy.deepcopy(backbone)
+    timm = sys.modules.get("timm")  # timm modules exist only if timm was imported
+    same_conv = getattr(getattr(timm, "layers", None), "Conv2dSame", None) if timm is not None else None
+    folded = 0
+    for parent in list(fused.modules()):
+        names = list(parent._modules)
+        for a, b in zip(names[:-1], names[1:]):
+            conv, bn = parent._modules[a], parent._modules[b]
+            if (
+                isinstance(conv, nn.Conv2d)
+                and isinstance(bn, nn.BatchNorm2d)
+                and bn.track_running_stats
+                and bn.num_features == conv.out_channels
+            ):
+                _fold_batchnorm(conv, bn)
+                drop, act = getattr(bn, "drop", nn.Identity()), getattr(bn, "act", nn.Identity())
+                parent._modules[b] = act if isinstance(drop, nn.Identity) else nn.Sequential(drop, act)
+                folded += 1
+        if same_conv is not None:
+            for name, child in list(parent._modules.items()):
+                if isinstance(child, same_conv):
+                    parent._modules[name] = _SamePaddedConv(child)
+    fused.eval()
+    for p in fused.parameters():
+        p.requires_grad_(False)
+    reference, out = backbone(probe), fused(probe)
+    err = float((out - reference).abs().max() / reference.abs().max().clamp_min(1e-12))
+    if not err <= rtol:
+        raise ValueError(
+            f"the fused {type(backbone).__name__} differs from the original by {err:.1e} (relative) on the probe "
+            f"batch, more than {rtol:g}: its modules are not applied in registration order; use it unfused"
+        )
+    logger.debug("fused %s: %d BatchNorm layers folded, relative error %.1e", type(backbone).__name__, folded, err)
+    return fused

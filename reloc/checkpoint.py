@@ -63,6 +63,8 @@ def _is_backbone_key(key: str) -> bool:
 def save_checkpoint(model: nn.Module, path: str | Path, meta: dict | None = None) -> Path:
     """Write ``model`` (a registered kind) to ``path`` atomically. -> ``path``."""
     path = Path(path)
+    if getattr(model, "backbone_fused", False):
+        raise ValueError("this model's backbone was fused for inference (fuse_backbone); save the model before fusing")
     config: ModelConfig = model.config
     stored = stores_backbone(config)
     state = {k: v.detach().cpu() for k, v in model.state_dict().items() if stored or not _is_backbone_key(k)}

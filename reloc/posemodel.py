@@ -26,7 +26,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from reloc.backbones import build_backbone
+from reloc.backbones import build_backbone, fuse_for_inference
 from reloc.checkpoint import save_checkpoint
 from reloc.config import ModelConfig, TrainConfig
 from reloc.geometry import check_world_from_cam, make_pose, matrix_to_rotation_6d, rotation_6d_to_matrix
@@ -120,6 +120,7 @@ class PoseModel(nn.Module):
         self.register_buffer("feature_mean", torch.zeros(feat_dim))
         self.register_buffer("feature_std", torch.ones(feat_dim))
         self.normalizer = TranslationNormalizer()
+        self.backbone_fused = False
 
     # ------------------------------------------------------------------------------------------
     # state
@@ -136,6 +137,21 @@ class PoseModel(nn.Module):
             for stage in self._frozen_stages:
                 stage.eval()  # so do its frozen stages
         return self
+
+    @torch.no_grad()
+    def fuse_backbone(self) -> None:
+        """Swap the frozen backbone for its inference twin (:func:`reloc.backbones.fuse_for_inference`:
+        BatchNorm folded into the convolutions; the same features up to float rounding, checked on two
+        seeded probe images). For inference: the model can no longer be trained or saved."""
+        if not self.config.freeze_backbone:
+            raise ValueError("only a frozen backbone can be fused (a trainable one keeps its BatchNorm layers)")
+        if self.backbone_fused:
+            return
+        g = torch.Generator().manual_seed(0)
+        S = self.config.image_size
+        probe = torch.rand(2, 3, S, S, generator=g).to(self.device).contiguous(memory_format=torch.channels_last)
+        self.backbone = fuse_for_inference(self.backbone.eval(), probe)
+        self.backbone_fused = True
 
     def save(self, path: str | Path, meta: dict | None = None) -> Path:
         """Write a checkpoint (weights, config, normalisation, format version) atomically."""

@@ -158,6 +158,8 @@ def train_model(
     ``callback(iteration, record)`` is called after each logged record.
     """
     cfg = cfg or TrainConfig()
+    if getattr(model, "backbone_fused", False):
+        raise ValueError("this model's backbone was fused for inference (fuse_backbone); train the unfused model")
     device = model.device
     poses = check_world_from_cam(world_from_cam, "training world_from_cam", min_count=2).to(device, torch.float32)
     N = poses.shape[0]

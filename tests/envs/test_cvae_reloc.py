@@ -253,3 +253,20 @@ def test_no_leaks_over_many_make_reset_step_close_cycles(tiny_kwargs):
     assert sum(r() is not None for r in refs) == 0
     growth = sizes[-1] - sizes[7]  # after warm-up (allocator pools, GL buffers)
     assert growth < 40, (sizes[7], sizes[-1])
+
+
+def test_fused_backbone_is_the_default_and_matches_the_backbone_as_trained(tiny_kwargs):
+    """fuse_backbone (the default) folds the frozen backbone's BatchNorm: the same observations as the
+    backbone as trained, up to float rounding (features ~1e-6 relative; after scoring within 5e-3)."""
+    fused, plain = CVAERelocEnv(**tiny_kwargs), CVAERelocEnv(fuse_backbone=False, **tiny_kwargs)
+    assert fused.model.backbone_fused and not plain.model.backbone_fused
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in fused.model.backbone.modules())
+    oa, _ = fused.reset(seed=4)
+    ob, _ = plain.reset(seed=4)
+    for t in range(5):
+        for key in oa:
+            np.testing.assert_allclose(oa[key], ob[key], rtol=0, atol=5e-3, err_msg=f"step {t}: {key}")
+        oa, *_ = fused.step(t % 8)
+        ob, *_ = plain.step(t % 8)
+    fused.close()
+    plain.close()

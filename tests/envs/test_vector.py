@@ -5,6 +5,8 @@ differ by ~2.5e-5, observations and uncertainties by <= 2e-4 after a dozen steps
 compared with an absolute tolerance of FLOAT_ATOL; poses, flags and everything discrete exactly.
 """
 
+import threading
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -99,6 +101,38 @@ def test_env_i_equals_a_sync_vector_env_of_single_envs(vec_kwargs, mode):
     assert ended >= K  # episodes ended and were reset
     sync.close()
     vec.close()
+
+
+def test_inference_threads_split_the_batch_and_give_the_same_numbers(vec_kwargs):
+    """inference_threads=3 on 5 cameras: chunks of 2, 2, 1 run in the caller and 2 pool threads, each
+    with one intra-op thread; the numbers equal one batch's (up to FLOAT_ATOL) and close stops the pool."""
+    threads = torch.get_num_threads()
+    try:
+        a = CVAERelocVectorEnv(5, **vec_kwargs)
+        b = CVAERelocVectorEnv(5, inference_threads=3, **vec_kwargs)
+        assert torch.get_num_threads() == 1 and b.core.inference_threads == 3
+        oa, ia = a.reset(seed=3)
+        ob, ib = b.reset(seed=3)
+        assert_batches_match(oa, ob, "reset obs")
+        assert_batches_match(ia, ib, "reset info")
+        pool = [t for t in threading.enumerate() if t.name.startswith("cvae-reloc-inference")]
+        assert len(pool) == 2, pool
+        b.core.timings = {}
+        rng = np.random.default_rng(1)
+        for t in range(6):
+            actions = rng.integers(0, 8, 5)
+            ra, rb = a.step(actions), b.step(actions)
+            assert_batches_match(ra[0], rb[0], f"step {t} obs")
+            assert_batches_match(ra[4], rb[4], f"step {t} info")
+            np.testing.assert_allclose(ra[1], rb[1], rtol=0, atol=FLOAT_ATOL)
+        assert set(b.core.timings) == {"render", "backbone", "scoring"}
+        a.close()
+        b.close()
+        for thread in pool:
+            thread.join(timeout=5)
+        assert not any(thread.is_alive() for thread in pool)
+    finally:
+        torch.set_num_threads(threads)
 
 
 def test_next_step_autoreset_semantics(vec_kwargs):

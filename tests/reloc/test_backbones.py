@@ -115,3 +115,91 @@ def test_a_frozen_pretrained_backbone_is_not_stored_and_is_rebuilt(tmp_path):
     assert path.stat().st_size < 1e6  # the 4.7 M backbone weights come from the package, not the file
     loaded = load_checkpoint(path)
     assert backbone_fingerprint(loaded.backbone) == backbone_fingerprint(model.backbone)
+
+
+# ---------------------------------------------------------------------------------------------
+# fuse_for_inference: the same function, no BatchNorm left, refused where it cannot hold
+
+
+def _probe(b=2, h=64, w=64, seed=0, channels_last=True):
+    x = torch.rand(b, 3, h, w, generator=torch.Generator().manual_seed(seed))
+    return x.contiguous(memory_format=torch.channels_last) if channels_last else x
+
+
+@pytest.mark.parametrize("name,pretrained", [("small_cnn", False), ("resnet18", False), ("efficientnet_lite0", True)])
+def test_fused_backbone_gives_the_same_features_without_batchnorm(name, pretrained):
+    from reloc.backbones import FUSE_RTOL, fuse_for_inference
+
+    net = build_backbone(name, pretrained=pretrained).eval()
+    before = backbone_fingerprint(net)
+    fused = fuse_for_inference(net, _probe())
+    assert backbone_fingerprint(net) == before  # the original is left as it is
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in fused.modules())
+    assert not any(p.requires_grad for p in fused.parameters())
+    with torch.no_grad():  # other images, other sizes (odd ones: TF "same" pads differ), both memory formats
+        for x in (_probe(3, 96, 128, seed=1), _probe(1, 75, 61, seed=2, channels_last=False)):
+            ref, out = net(x), fused(x)
+            assert out.shape == ref.shape
+            assert float((out - ref).abs().max() / ref.abs().max()) < FUSE_RTOL
+            assert not torch.equal(out, ref) or name == "small_cnn"  # folded weights round differently
+
+
+def test_same_padded_conv_equals_timms_conv2d_same():
+    from timm.layers import Conv2dSame
+
+    from reloc.backbones import _SamePaddedConv
+
+    torch.manual_seed(0)
+    for k, s, groups in ((3, 2, 1), (5, 2, 8), (3, 1, 8), (5, 1, 1)):
+        conv = Conv2dSame(8, 8, k, stride=s, groups=groups, bias=True).eval()
+        ours = _SamePaddedConv(conv)
+        for h, w in ((16, 16), (15, 17)):
+            for x in (torch.randn(2, 8, h, w), torch.randn(2, 8, h, w).contiguous(memory_format=torch.channels_last)):
+                with torch.no_grad():
+                    torch.testing.assert_close(ours(x), conv(x), rtol=0, atol=1e-6)
+
+
+def test_fuse_refuses_a_training_backbone_and_a_module_applied_out_of_registration_order():
+    from reloc.backbones import fuse_for_inference
+
+    with pytest.raises(ValueError, match="needs a backbone in eval mode"):
+        fuse_for_inference(build_backbone("small_cnn"), _probe())
+
+    class BatchNormFirst(torch.nn.Module):  # registers conv, bn but applies bn before conv
+        def __init__(self):
+            super().__init__()
+            self.conv = torch.nn.Conv2d(3, 3, 3)
+            self.bn = torch.nn.BatchNorm2d(3)
+            with torch.no_grad():
+                (
+                    self.bn.running_mean.uniform_(-1, 1),
+                    self.bn.running_var.uniform_(0.5, 2),
+                    self.bn.weight.uniform_(0.5, 2),
+                )
+
+        def forward(self, x):
+            return self.conv(self.bn(x))
+
+    with pytest.raises(ValueError, match="not applied in registration order"):
+        fuse_for_inference(BatchNormFirst().eval(), _probe(h=16, w=16))
+
+
+def test_a_fused_model_infers_the_same_and_cannot_be_trained_or_saved(tmp_path):
+    from reloc.training import train_model
+
+    model = CVAE(ModelConfig(backbone="small_cnn", image_size=32, freeze_backbone=True)).eval()
+    images = (torch.rand(4, 32, 32, 3, generator=torch.Generator().manual_seed(0)) * 255).to(torch.uint8).numpy()
+    with torch.no_grad():
+        ref = model.features(images)
+        model.fuse_backbone()
+        model.fuse_backbone()  # idempotent
+        torch.testing.assert_close(model.features(images), ref, rtol=0, atol=1e-4)
+    assert model.backbone_fused
+    with pytest.raises(ValueError, match="fused for inference"):
+        model.save(tmp_path / "m.pt")
+    assert not (tmp_path / "m.pt").exists()
+    with pytest.raises(ValueError, match="fused for inference"):
+        train_model(model, torch.eye(4).repeat(4, 1, 1), images=images)
+    trainable = CVAE(ModelConfig(backbone="small_cnn", image_size=32))
+    with pytest.raises(ValueError, match="only a frozen backbone can be fused"):
+        trainable.fuse_backbone()
