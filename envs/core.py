@@ -9,11 +9,10 @@ seeded the same way (up to the rounding of batched kernels).
 
 With ``inference_threads = W > 1`` (CPU only) the k images are split into W contiguous chunks whose
 backbone and scoring run concurrently, one chunk in the calling thread and the others in W - 1 threads of
-a pool, each with one torch intra-op thread (the process is set to one). EfficientNet's depthwise
-convolutions and the small kernels of the scoring scale poorly over intra-op threads (2 threads: 1.3-1.5×
-on 2 cores), while independent chunks scale with the cores (``examples/bench_env.py`` measures both). A
-camera's draws come from its own generator, so a chunked step equals an unchunked one up to the
-rounding of the batch size.
+a pool, each with one torch intra-op thread (the process is set to one), so that a process kept at one
+thread (the setting for shared cores) still uses every core; ``examples/bench_env.py`` measures it
+against one batch on the process's intra-op threads. A camera's draws come from its own generator, so a
+chunked step equals an unchunked one up to the rounding of the batch size.
 
 State per camera: centre (3,), yaw / pitch / roll (rad), light scale, the previous uncertainty
 (for the rewards) and the last frame (for ``render()``).

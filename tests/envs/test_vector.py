@@ -233,3 +233,13 @@ def test_single_and_vector_env_run_on_cuda(tiny_kwargs):
     assert obs["pose_samples"].shape == (4, 8, 7)
     for e in (env, cpu, vec):
         e.close()
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_inference_threads_are_a_cpu_option(tiny_kwargs):
+    threads = torch.get_num_threads()
+    try:
+        with pytest.raises(ValueError, match="inference_threads=2 is a CPU option"):
+            CVAERelocVectorEnv(2, device="cuda", inference_threads=2, **tiny_kwargs)
+    finally:
+        torch.set_num_threads(threads)
