@@ -6,13 +6,15 @@ In one run, on this machine, at N = M = 32 and each image size: env-steps/s of t
 ``SyncVectorEnv`` of K = 8 single envs, an ``AsyncVectorEnv`` of 2 worker processes (one intra-op
 thread each) and the batched vector env (``vector_entry_point``) at K = 8 and 32, with the main
 process's intra-op threads and with ``inference_threads`` = one per core (chunks of the batch in
-parallel threads, one intra-op thread each), with random actions; at the largest size also the single
-and the batched env with the backbone as trained (``fuse_backbone=False``) and, unless
-``--no-pyrender``, with pyrender's PBR renderer; the share of a step spent in render / backbone / scoring / the rest (measured inside the
-steps, :attr:`envs.core.RelocCore.timings`); and the achieved GFLOP/s of the backbone and of the
-CVAE scoring (FLOPs counted by ``torch.utils.flop_counter``) against this machine's fp32 matmul peak
-measured in the same run (best of 2048^3 and 1024^3 GEMMs on the same threads). The ratios of the
-last table compare rows of this run only.
+parallel threads, one intra-op thread each), with random actions; at the largest size also the
+single and the batched env with the backbone as trained (``fuse_backbone=False``) and, unless
+``--no-pyrender``, with pyrender's PBR renderer; the share of a step spent in render / backbone /
+scoring / the rest (measured inside the steps, :attr:`envs.core.RelocCore.timings`); and the
+achieved GFLOP/s of the backbone and of the CVAE scoring (FLOPs counted by
+``torch.utils.flop_counter``) against this machine's fp32 matmul peak measured in the same run (best
+of 2048^3 and 1024^3 GEMMs on the same threads). Every configuration runs ``--repeats`` times in
+interleaved rounds; a row reports the median round and the range. The ratios of the last table
+compare rows of this run only.
 """
 
 from __future__ import annotations
@@ -203,7 +205,7 @@ def compute_efficiency(k: int, peak: float, repeats: int = 5) -> dict:
 
 
 def _range(r: dict) -> str:
-    return f" ({r['min']:.0f}-{r['max']:.0f})" if len(r.get("rounds", ())) > 1 else ""
+    return f" ({r['min']:.1f}-{r['max']:.1f})" if len(r.get("rounds", ())) > 1 else ""
 
 
 def markdown(rows: list[dict], eff: dict, threads: int) -> str:

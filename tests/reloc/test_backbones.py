@@ -141,7 +141,7 @@ def test_fused_backbone_gives_the_same_features_without_batchnorm(name, pretrain
             ref, out = net(x), fused(x)
             assert out.shape == ref.shape
             assert float((out - ref).abs().max() / ref.abs().max()) < FUSE_RTOL
-            assert not torch.equal(out, ref) or name == "small_cnn"  # folded weights round differently
+            assert not torch.equal(out, ref)  # the weights were folded (they round differently)
 
 
 def test_same_padded_conv_equals_timms_conv2d_same():
