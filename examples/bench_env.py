@@ -12,7 +12,9 @@ single and the batched env with the backbone as trained (``fuse_backbone=False``
 scoring / the rest (measured inside the steps, :attr:`envs.core.RelocCore.timings`); and the
 achieved GFLOP/s of the backbone and of the CVAE scoring (FLOPs counted by
 ``torch.utils.flop_counter``) against this machine's fp32 matmul peak measured in the same run (best
-of 2048^3 and 1024^3 GEMMs on the same threads). Every configuration runs ``--repeats`` times in
+of 2048^3 and 1024^3 GEMMs on the same threads), and the backbone's ms per image at batch 32 and 1 as
+trained and after each step of the env's inference twin (BatchNorm folded, activations inside the
+convolutions, high-resolution layers in blocks of images). Every configuration runs ``--repeats`` times in
 interleaved rounds; a row reports the median round and the range. The ratios of the last table
 compare rows of this run only.
 """
@@ -32,6 +34,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 import envs  # noqa: F401  (registers CVAEReloc-v0)
 from envs.core import PHASES
+from reloc.backbones import block_for_inference, fuse_for_inference
 from reloc.io import atomic_write_json, check_output_file
 from reloc.runtime import set_threads
 
@@ -159,14 +162,16 @@ def compute_efficiency(k: int, peak: float, repeats: int = 5) -> dict:
     peak_start, peak_now = peak, matmul_peak_gflops(torch.get_num_threads())
     peak = max(peak_start, peak_now)
     env = gym.make("CVAEReloc-v0", n_samples=N, m_samples=M)
+    plain = gym.make("CVAEReloc-v0", n_samples=N, m_samples=M, fuse_backbone=False)
     model = env.unwrapped.model
     S = model.config.image_size
     x = torch.rand(k, 3, S, S).contiguous(memory_format=torch.channels_last)
     feats = torch.randn(k, model.feature_dim)
     gens = [torch.Generator().manual_seed(i) for i in range(k)]
-    with FlopCounterMode(display=False) as fc:
-        model.backbone(x)
+    with FlopCounterMode(display=False) as fc:  # the backbone as trained: the counter does not see oneDNN's fused ops
+        plain.unwrapped.model.backbone(x)
     backbone_flops = fc.get_total_flops()
+    plain.close()
     with FlopCounterMode(display=False) as fc:
         model.epistemic_score(features=feats, n=N, m=M, generator=gens)
     scoring_flops = fc.get_total_flops()
@@ -202,6 +207,43 @@ def compute_efficiency(k: int, peak: float, repeats: int = 5) -> dict:
         "scoring_time_share_gemm": sum(v for k_, v in by_op if k_ in gemm),
         "scoring_top_ops": [(k_, round(v, 3)) for k_, v in by_op[:8]],
     }
+
+
+@torch.no_grad()
+def backbone_variants(k: int, repeats: int = 5) -> dict:
+    """ms per image of the bundled backbone at batch ``k`` and 1, as trained and after each step of
+    :meth:`reloc.posemodel.PoseModel.fuse_backbone` (BatchNorm folded; activations inside the
+    convolutions; the high-resolution layers in blocks of images), timed in interleaved rounds (median)."""
+    env = gym.make("CVAEReloc-v0", n_samples=N, m_samples=M, fuse_backbone=False)
+    net = env.unwrapped.model.backbone.eval()
+    S = env.unwrapped.model.config.image_size
+    probe = torch.rand(2, 3, S, S, generator=torch.Generator().manual_seed(0)).contiguous(
+        memory_format=torch.channels_last
+    )
+    folded = fuse_for_inference(net, probe, activations=False)
+    with_acts = fuse_for_inference(net, probe)
+    variants = {
+        "as trained": net,
+        "BatchNorm folded": folded,
+        "+ activations in the convolutions": with_acts,
+        "+ blocked (the env's default)": block_for_inference(with_acts, probe),
+    }
+    out = {}
+    for b in (k, 1):
+        x = torch.rand(b, 3, S, S).contiguous(memory_format=torch.channels_last)
+        calls = max(1, 8 // b)  # batch 1: several calls per timing
+        times: dict[str, list[float]] = {name: [] for name in variants}
+        for fn in variants.values():
+            fn(x)
+        for _ in range(repeats):
+            for name, fn in variants.items():
+                t = time.perf_counter()
+                for _ in range(calls):
+                    fn(x)
+                times[name].append(1000 * (time.perf_counter() - t) / calls / b)
+        out[f"batch {b}"] = {name: sorted(v)[len(v) // 2] for name, v in times.items()}
+    env.close()
+    return out
 
 
 def _range(r: dict) -> str:
@@ -244,6 +286,12 @@ def markdown(rows: list[dict], eff: dict, threads: int) -> str:
         f"({100 * eff['scoring_fraction_of_peak']:.0f} %, target >= 50 %; {eff['scoring_gflop_per_image']:.2f} "
         f"GFLOP/image; GEMMs take {100 * eff['scoring_time_share_gemm']:.0f} % of its time)"
     )
+    variants = eff.get("backbone_ms_per_image")
+    if variants:
+        batches = list(variants)
+        lines += ["", f"| backbone, ms per image | {' | '.join(batches)} |", "|---|" + "---|" * len(batches)]
+        for name in variants[batches[0]]:
+            lines.append(f"| {name} | " + " | ".join(f"{variants[b][name]:.2f}" for b in batches) + " |")
     return "\n".join(lines)
 
 
@@ -299,6 +347,7 @@ def main(
         median = sorted(rr, key=lambda x: x["env_steps_per_s"])[(len(rr) - 1) // 2]
         rows.append({**median, "rounds": [x["env_steps_per_s"] for x in rr], "min": rates[0], "max": rates[-1]})
     eff = compute_efficiency(32, peak)
+    eff["backbone_ms_per_image"] = backbone_variants(32)
     result = {"threads": threads, "n_samples": N, "m_samples": M, "repeats": repeats, "rows": rows, "compute": eff}
     result["markdown"] = markdown(rows, eff, threads)
     if out:

@@ -56,6 +56,11 @@ __all__ = [
     "map_state_dict_by_order",
     "fuse_for_inference",
     "FUSE_RTOL",
+    "FUSED_ACTIVATION_MIN_BATCH",
+    "BlockedBackbone",
+    "block_for_inference",
+    "BLOCK_MIN_BYTES",
+    "ACTIVATION_BLOCK_BYTES",
 ]
 
 _IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -126,6 +131,23 @@ class ResNet18Features(nn.Module):
         n = self.net
         return [nn.ModuleList([n.conv1, n.bn1]), n.layer1, n.layer2, n.layer3, n.layer4]
 
+    def sequential_layers(self) -> list[nn.Module]:
+        """Modules whose composition in order is :meth:`forward` (for :func:`block_for_inference`)."""
+        n = self.net
+        return [
+            self.norm,
+            n.conv1,
+            n.bn1,
+            n.relu,
+            n.maxpool,
+            n.layer1,
+            n.layer2,
+            n.layer3,
+            n.layer4,
+            n.avgpool,
+            nn.Flatten(),
+        ]
+
 
 class SmallCNN(nn.Module):
     """Four stride-2 conv/BN/ReLU blocks (32-64-128-256) and global average pooling: -> (B, 256)."""
@@ -153,6 +175,10 @@ class SmallCNN(nn.Module):
     def stages(self) -> list[nn.Module]:
         """The four conv/BN/ReLU blocks in input-to-output order."""
         return [nn.Sequential(*self.net[i : i + 3]) for i in range(0, 12, 3)]
+
+    def sequential_layers(self) -> list[nn.Module]:
+        """Modules whose composition in order is :meth:`forward` (for :func:`block_for_inference`)."""
+        return [self.norm, *self.net]
 
 
 def efficientnet_lite0_state_dict() -> dict[str, torch.Tensor]:
@@ -194,6 +220,11 @@ class EfficientNetLite0Features(nn.Module):
         """The network in input-to-output order: stem, the 7 block groups, head (conv_head + bn2)."""
         n = self.net
         return [nn.ModuleList([n.conv_stem, n.bn1]), *n.blocks, nn.ModuleList([n.conv_head, n.bn2])]
+
+    def sequential_layers(self) -> list[nn.Module]:
+        """Modules whose composition in order is :meth:`forward` (for :func:`block_for_inference`)."""
+        n = self.net
+        return [self.norm, n.conv_stem, n.bn1, *n.blocks, n.conv_head, n.bn2, n.global_pool]
 
 
 def map_state_dict_by_order(
@@ -242,14 +273,64 @@ FUSE_RTOL = 1e-4
 accepts on its probe batch; folding measured 3e-6 on EfficientNet-Lite0."""
 
 
+def _post_op(act: nn.Module) -> tuple[str, list[float]] | None:
+    """oneDNN's name and scalars for an activation it can apply inside a convolution, else None."""
+    if isinstance(act, nn.ReLU):
+        return "relu", []
+    if isinstance(act, nn.Hardtanh):  # ReLU6 included
+        return "hardtanh", [float(act.min_val), float(act.max_val)]
+    return None
+
+
+FUSED_ACTIVATION_MIN_BATCH = 4
+"""Smallest batch that runs a convolution and its activation in one oneDNN kernel: that kernel reorders the
+weights at every call, which made EfficientNet-Lite0 at 128 px 1.15x slower for one image (9.3 -> 10.8 ms
+on this 2-core Xeon, one thread), as fast for two, 1.03-1.1x faster from four on."""
+
+
+def _conv2d(x: torch.Tensor, conv: nn.Conv2d, padding, post: tuple[str, list[float]] | None) -> torch.Tensor:
+    """``conv``'s convolution of ``x`` with this padding, then the activation ``post``: for a batch of at
+    least :data:`FUSED_ACTIVATION_MIN_BATCH` in the same oneDNN kernel (``torch.ops.mkldnn._convolution_pointwise``,
+    the op torch.compile emits for this pattern), else in place after it."""
+    if post is not None and x.shape[0] >= FUSED_ACTIVATION_MIN_BATCH:
+        return torch.ops.mkldnn._convolution_pointwise(
+            x, conv.weight, conv.bias, list(padding), list(conv.stride), list(conv.dilation), conv.groups, *post, ""
+        )
+    y = F.conv2d(x, conv.weight, conv.bias, conv.stride, padding, conv.dilation, conv.groups)
+    if post is None:
+        return y
+    return F.relu_(y) if post[0] == "relu" else F.hardtanh_(y, *post[1])
+
+
+def _can_fuse_activations(x: torch.Tensor) -> bool:
+    """Whether oneDNN's convolution + activation kernel runs on tensors like ``x`` (float32 on a CPU)."""
+    return (
+        x.device.type == "cpu"
+        and x.dtype == torch.float32
+        and torch.backends.mkldnn.is_available()
+        and hasattr(torch.ops.mkldnn, "_convolution_pointwise")
+    )
+
+
+class _ConvAct(nn.Module):
+    """A zero-padded Conv2d and the activation registered right after it, in one oneDNN kernel."""
+
+    def __init__(self, conv: nn.Conv2d, post: tuple[str, list[float]]) -> None:
+        super().__init__()
+        self.conv, self.post = conv, post
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return _conv2d(x, self.conv, self.conv.padding, self.post)
+
+
 class _SamePaddedConv(nn.Module):
     """A convolution with TensorFlow "same" padding (timm's ``Conv2dSame``) that writes its input into a
     preallocated padded buffer (borders zeroed, interior copied once) instead of ``F.pad``'s fill of the
-    whole tensor and copy; same output."""
+    whole tensor and copy; same output. ``post``: an activation applied in the convolution's kernel."""
 
-    def __init__(self, conv: nn.Conv2d) -> None:
+    def __init__(self, conv: nn.Conv2d, post: tuple[str, list[float]] | None = None) -> None:
         super().__init__()
-        self.conv = conv
+        self.conv, self.post = conv, post
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         c = self.conv
@@ -258,7 +339,7 @@ class _SamePaddedConv(nn.Module):
         ph = max((math.ceil(ih / sh) - 1) * sh + (kh - 1) * dh + 1 - ih, 0)
         pw = max((math.ceil(iw / sw) - 1) * sw + (kw - 1) * dw + 1 - iw, 0)
         if ph == 0 and pw == 0:
-            return F.conv2d(x, c.weight, c.bias, c.stride, 0, c.dilation, c.groups)
+            return _conv2d(x, c, (0, 0), self.post)
         top, left = ph // 2, pw // 2
         fmt = torch.channels_last if x.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
         buf = torch.empty((x.shape[0], x.shape[1], ih + ph, iw + pw), dtype=x.dtype, device=x.device, memory_format=fmt)
@@ -267,7 +348,34 @@ class _SamePaddedConv(nn.Module):
         buf[:, :, top : top + ih, :left].zero_()
         buf[:, :, top : top + ih, left + iw :].zero_()
         buf[:, :, top : top + ih, left : left + iw] = x
-        return F.conv2d(buf, c.weight, c.bias, c.stride, 0, c.dilation, c.groups)
+        return _conv2d(buf, c, (0, 0), self.post)
+
+
+def _fuse_activations(module: nn.Module) -> int:
+    """In place: every activation that its parent registers right after a convolution (in an
+    ``nn.Sequential``: the next module that is not an Identity) moves into that convolution's kernel; the
+    activation becomes an Identity. -> the number of pairs fused."""
+    fused = 0
+    for parent in list(module.modules()):
+        names = list(parent._modules)
+        if isinstance(
+            parent, nn.Sequential
+        ):  # applied in this order, each once: a folded BN's Identity between is skipped
+            names = [n for n in names if not isinstance(parent._modules[n], nn.Identity)]
+        for a, b in zip(names[:-1], names[1:]):
+            conv, act = parent._modules[a], parent._modules[b]
+            post = _post_op(act) if act is not None else None
+            if post is None:
+                continue
+            if isinstance(conv, _SamePaddedConv) and conv.post is None:
+                conv.post = post
+            elif type(conv) is nn.Conv2d and conv.padding_mode == "zeros" and not isinstance(conv.padding, str):
+                parent._modules[a] = _ConvAct(conv, post)
+            else:
+                continue
+            parent._modules[b] = nn.Identity()
+            fused += 1
+    return fused
 
 
 def _fold_batchnorm(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> None:
@@ -281,7 +389,9 @@ def _fold_batchnorm(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> None:
 
 
 @torch.no_grad()
-def fuse_for_inference(backbone: nn.Module, probe: torch.Tensor, rtol: float = FUSE_RTOL) -> nn.Module:
+def fuse_for_inference(
+    backbone: nn.Module, probe: torch.Tensor, rtol: float = FUSE_RTOL, activations: bool = True
+) -> nn.Module:
     """The inference twin of an eval-mode backbone (a new module; ``backbone`` is left as it is).
 
     Folds every BatchNorm2d that its parent registers right after a Conv2d (the order in which the
@@ -289,6 +399,11 @@ def fuse_for_inference(backbone: nn.Module, probe: torch.Tensor, rtol: float = F
     timm's ``Conv2dSame`` for :class:`_SamePaddedConv`. ``probe`` (B, 3, H, W): a batch on which the
     twin must reproduce the original within ``rtol`` (relative to the output's largest magnitude); a
     module whose forward order differs from its registration order fails that check with ``ValueError``.
+
+    With ``activations`` and a float32 CPU probe, each ReLU / ReLU6 registered right after a convolution
+    then runs inside that convolution's oneDNN kernel (one pass over the output instead of two; the same
+    numbers here). That step is kept only if it passes the same check: a network that applies one
+    activation module in several places (torchvision's ResNet blocks) keeps its activations separate.
     """
     if backbone.training:
         raise ValueError("fuse_for_inference needs a backbone in eval mode (BatchNorm with running statistics)")
@@ -318,11 +433,130 @@ def fuse_for_inference(backbone: nn.Module, probe: torch.Tensor, rtol: float = F
     for p in fused.parameters():
         p.requires_grad_(False)
     reference, out = backbone(probe), fused(probe)
-    err = float((out - reference).abs().max() / reference.abs().max().clamp_min(1e-12))
+    err = _relative_error(out, reference)
     if not err <= rtol:
         raise ValueError(
             f"the fused {type(backbone).__name__} differs from the original by {err:.1e} (relative) on the probe "
             f"batch, more than {rtol:g}: its modules are not applied in registration order; use it unfused"
         )
     logger.debug("fused %s: %d BatchNorm layers folded, relative error %.1e", type(backbone).__name__, folded, err)
+    if activations and _can_fuse_activations(probe):
+        with_acts = copy.deepcopy(fused)
+        pairs = _fuse_activations(with_acts)
+        err_acts = _relative_error(with_acts(probe), reference) if pairs else math.inf
+        if err_acts <= rtol:  # else an activation module is applied elsewhere too (e.g. ResNet's shared ReLU)
+            logger.debug("%d convolution + activation pairs fused, relative error %.1e", pairs, err_acts)
+            return with_acts
+        if pairs:
+            logger.debug("convolution + activation fusion not applied (relative error %.1e)", err_acts)
     return fused
+
+
+def _relative_error(out: torch.Tensor, reference: torch.Tensor) -> float:
+    return float((out - reference).abs().max() / reference.abs().max().clamp_min(1e-12))
+
+
+BLOCK_MIN_BYTES = 2**19
+"""A layer whose largest activation for one image is at least this (512 KiB) is a high-resolution layer that
+:func:`block_for_inference` runs in blocks of images."""
+
+ACTIVATION_BLOCK_BYTES = 2**23
+"""Target size (8 MiB) of the largest activation of one block of images in :func:`block_for_inference`."""
+
+
+class BlockedBackbone(nn.Module):
+    """``late(early(x))`` with ``early`` run on blocks of at most ``block_images`` images, as few as that
+    allows and of even sizes (see :func:`block_for_inference`).
+
+    Each image's arithmetic is the one of the unblocked network; only the batch size of the early
+    layers' kernels changes (float rounding)."""
+
+    def __init__(self, early: nn.Module, late: nn.Module, block_images: int, feature_dim: int) -> None:
+        super().__init__()
+        if block_images < 1:
+            raise ValueError(f"block_images must be >= 1, got {block_images}")
+        self.early, self.late = early, late
+        self.block_images = int(block_images)
+        self.feature_dim = feature_dim
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        blocks = -(-x.shape[0] // self.block_images)  # as few blocks as the size allows, of even sizes
+        if blocks <= 1:
+            return self.late(self.early(x))
+        return self.late(torch.cat([self.early(b) for b in torch.tensor_split(x, blocks)]))
+
+
+def _largest_activation_bytes(layer: nn.Module, x: torch.Tensor) -> tuple[torch.Tensor, int]:
+    """Run ``layer`` on ``x``; -> (its output, the largest tensor that any of its modules returned, in bytes)."""
+    largest = [0]
+
+    def hook(_module, _inputs, out) -> None:
+        if isinstance(out, torch.Tensor):
+            largest[0] = max(largest[0], out.numel() * out.element_size())
+
+    handles = [m.register_forward_hook(hook) for m in layer.modules()]
+    try:
+        out = layer(x)
+    finally:
+        for h in handles:
+            h.remove()
+    return out, largest[0]
+
+
+@torch.no_grad()
+def block_for_inference(
+    backbone: nn.Module,
+    probe: torch.Tensor,
+    rtol: float = FUSE_RTOL,
+    min_bytes: int = BLOCK_MIN_BYTES,
+    block_bytes: int = ACTIVATION_BLOCK_BYTES,
+) -> nn.Module:
+    """A cache-blocked twin of an eval-mode backbone for large CPU batches (shares its modules).
+
+    The first layers of a CNN have the largest activations (EfficientNet-Lite0 at 128 px: 1.5 MB per
+    image after the first expansion, 50 MB for a batch of 32), so a large batch streams each of them
+    through RAM once per operation; the late layers are small but weight-heavy and gain from the whole
+    batch. Of ``backbone.sequential_layers()``, the prefix up to the last layer whose largest activation
+    for one image is >= ``min_bytes`` runs in blocks of ``max(1, block_bytes // that activation)`` images,
+    the rest on the whole batch; ``backbone`` itself is returned when no layer qualifies. ``probe``
+    (B, 3, H, W): an input like the real ones (size, dtype, device, memory format); the sizes are measured
+    on its first image, and the twin must reproduce ``backbone`` within ``rtol`` (relative to the largest
+    output) on a seeded batch of one block plus one image shaped like it.
+    Measured (``examples/bench_env.py``): EfficientNet-Lite0 at 128 px, batch 32, 1.3x faster on this
+    2-core Xeon (blocks of 5 images through the first 40-channel stage).
+    """
+    if backbone.training:
+        raise ValueError("block_for_inference needs a backbone in eval mode")
+    layers = getattr(backbone, "sequential_layers", None)
+    if layers is None:
+        raise ValueError(f"{type(backbone).__name__} has no sequential_layers(); it cannot be blocked")
+    layers = list(layers())
+    x, peaks = probe[:1], []
+    for layer in layers:
+        x, peak = _largest_activation_bytes(layer, x)
+        peaks.append(peak)
+    early = [i for i, p in enumerate(peaks) if p >= min_bytes]
+    if not early:
+        return backbone
+    k = early[-1] + 1
+    block_images = max(1, block_bytes // max(peaks[:k]))
+    twin = BlockedBackbone(nn.Sequential(*layers[:k]), nn.Sequential(*layers[k:]), block_images, backbone.feature_dim)
+    fmt = torch.channels_last if probe.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
+    check = torch.rand((block_images + 1, *probe.shape[1:]), generator=torch.Generator().manual_seed(0))
+    check = check.to(probe.device, probe.dtype).contiguous(memory_format=fmt)
+    reference, out = backbone(check), twin(check)
+    err = float((out - reference).abs().max() / reference.abs().max().clamp_min(1e-12))
+    if not err <= rtol:
+        raise ValueError(
+            f"the blocked {type(backbone).__name__} differs from it by {err:.1e} (relative) on the probe batch, more "
+            f"than {rtol:g}: its sequential_layers() do not compose to its forward"
+        )
+    logger.debug(
+        "blocked %s: %d of %d layers in blocks of %d images, relative error %.1e",
+        type(backbone).__name__,
+        k,
+        len(layers),
+        block_images,
+        err,
+    )
+    return twin

@@ -26,7 +26,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from reloc.backbones import build_backbone, fuse_for_inference
+from reloc.backbones import block_for_inference, build_backbone, fuse_for_inference
 from reloc.checkpoint import save_checkpoint
 from reloc.config import ModelConfig, TrainConfig
 from reloc.geometry import check_world_from_cam, make_pose, matrix_to_rotation_6d, rotation_6d_to_matrix
@@ -139,10 +139,12 @@ class PoseModel(nn.Module):
         return self
 
     @torch.no_grad()
-    def fuse_backbone(self) -> None:
-        """Swap the frozen backbone for its inference twin (:func:`reloc.backbones.fuse_for_inference`:
-        BatchNorm folded into the convolutions; the same features up to float rounding, checked on two
-        seeded probe images). For inference: the model can no longer be trained or saved."""
+    def fuse_backbone(self, block: bool | None = None) -> None:
+        """Swap the frozen backbone for its inference twin: BatchNorm folded into the convolutions
+        (:func:`reloc.backbones.fuse_for_inference`) and, with ``block`` (default: on a CPU), its
+        high-resolution layers run in blocks of images (:func:`reloc.backbones.block_for_inference`). The
+        same features up to float rounding, checked on seeded probe images. For inference: the model can
+        no longer be trained or saved."""
         if not self.config.freeze_backbone:
             raise ValueError("only a frozen backbone can be fused (a trainable one keeps its BatchNorm layers)")
         if self.backbone_fused:
@@ -150,7 +152,10 @@ class PoseModel(nn.Module):
         g = torch.Generator().manual_seed(0)
         S = self.config.image_size
         probe = torch.rand(2, 3, S, S, generator=g).to(self.device).contiguous(memory_format=torch.channels_last)
-        self.backbone = fuse_for_inference(self.backbone.eval(), probe)
+        fused = fuse_for_inference(self.backbone.eval(), probe)
+        if self.device.type == "cpu" if block is None else block:
+            fused = block_for_inference(fused, probe)
+        self.backbone = fused
         self.backbone_fused = True
 
     def save(self, path: str | Path, meta: dict | None = None) -> Path:

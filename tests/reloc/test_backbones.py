@@ -203,3 +203,154 @@ def test_a_fused_model_infers_the_same_and_cannot_be_trained_or_saved(tmp_path):
     trainable = CVAE(ModelConfig(backbone="small_cnn", image_size=32))
     with pytest.raises(ValueError, match="only a frozen backbone can be fused"):
         trainable.fuse_backbone()
+
+
+# ---------------------------------------------------------------------------------------------
+# convolution + activation in one kernel, and the cache-blocked twin
+
+
+def _rel(out, ref):
+    return float((out - ref).abs().max() / ref.abs().max())
+
+
+def test_fused_activations_run_inside_the_convolutions_where_the_order_is_certain():
+    from reloc.backbones import FUSE_RTOL, fuse_for_inference
+
+    def acts(m):
+        return sum(isinstance(x, (torch.nn.ReLU, torch.nn.Hardtanh)) for x in m.modules())
+
+    for name, pretrained, left in (("small_cnn", False, 0), ("efficientnet_lite0", True, 0), ("resnet18", False, None)):
+        net = build_backbone(name, pretrained=pretrained).eval()
+        fused, plain = fuse_for_inference(net, _probe()), fuse_for_inference(net, _probe(), activations=False)
+        assert acts(plain) == acts(net) > 0
+        # ResNet's blocks apply one ReLU module twice: moving it into a convolution fails the probe check,
+        # so that step is dropped and the activations stay
+        assert acts(fused) == (acts(net) if left is None else left)
+        with torch.no_grad():  # one oneDNN kernel from FUSED_ACTIVATION_MIN_BATCH = 4 images, two below
+            for x in (_probe(5, 75, 61, seed=3), _probe(1, 64, 64, seed=8, channels_last=False)):
+                assert _rel(fused(x), net(x)) < FUSE_RTOL
+
+
+def test_same_padded_conv_with_its_activation_equals_conv_then_relu6():
+    from timm.layers import Conv2dSame
+
+    from reloc.backbones import _SamePaddedConv
+
+    torch.manual_seed(0)
+    conv = Conv2dSame(8, 8, 3, stride=2, groups=8, bias=True).eval()
+    ours = _SamePaddedConv(conv, post=("hardtanh", [0.0, 6.0]))
+    for x in (
+        torch.randn(5, 8, 15, 17) * 4,  # the fused kernel (batch >= FUSED_ACTIVATION_MIN_BATCH)
+        torch.randn(4, 8, 16, 16).contiguous(memory_format=torch.channels_last) * 4,
+        torch.randn(1, 8, 16, 16) * 4,  # convolution, then the activation in place
+    ):
+        with torch.no_grad():
+            torch.testing.assert_close(ours(x), torch.nn.functional.relu6(conv(x)), rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("name,pretrained", [("small_cnn", False), ("resnet18", False), ("efficientnet_lite0", True)])
+def test_sequential_layers_compose_to_the_forward(name, pretrained):
+    net = build_backbone(name, pretrained=pretrained).eval()
+    x = _probe(2, 64, 48, seed=4)
+    with torch.no_grad():
+        h = x
+        for layer in net.sequential_layers():
+            h = layer(h)
+        torch.testing.assert_close(h, net(x), rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("name,pretrained", [("small_cnn", False), ("efficientnet_lite0", True)])
+def test_blocked_backbone_equals_the_whole_batch(name, pretrained):
+    from reloc.backbones import FUSE_RTOL, BlockedBackbone, block_for_inference
+
+    net = build_backbone(name, pretrained=pretrained).eval()
+    # force blocking at a small size: every layer of >= 16 KiB per image, blocks of ~3 images
+    blocked = block_for_inference(net, _probe(), min_bytes=2**14, block_bytes=3 * 2**17)
+    assert isinstance(blocked, BlockedBackbone)
+    assert 1 <= blocked.block_images < 7
+    assert blocked.feature_dim == net.feature_dim
+    with torch.no_grad():
+        for x in (_probe(7, 64, 64, seed=5), _probe(1, 64, 64, seed=6), _probe(9, 40, 56, seed=7, channels_last=False)):
+            out, ref = blocked(x), net(x)
+            assert out.shape == ref.shape
+            assert _rel(out, ref) < FUSE_RTOL
+            # the image order survives the blocks: each image alone gives its row
+            torch.testing.assert_close(blocked(x[-1:]), out[-1:], rtol=0, atol=1e-5)
+
+
+def test_blocking_rule_on_efficientnet_at_128_px():
+    """The rule picks the high-resolution prefix: stem and the first three block groups (the last with a
+    576 KB expansion per image), in blocks of 5 images (8 MiB / the 1.5 MiB expansion of group 2)."""
+    from reloc.backbones import BlockedBackbone, block_for_inference, fuse_for_inference
+
+    net = build_backbone("efficientnet_lite0", pretrained=True).eval()
+    blocked = block_for_inference(fuse_for_inference(net, _probe(h=128, w=128)), _probe(h=128, w=128))
+    assert isinstance(blocked, BlockedBackbone)
+    assert blocked.block_images == 5
+    assert len(blocked.early) == 6  # normalisation, stem conv, its activation, block groups 0-2
+    small = build_backbone("small_cnn").eval()
+    assert block_for_inference(small, _probe(h=32, w=32)) is small  # nothing of 512 KiB: unchanged
+
+
+def test_block_for_inference_refuses_what_it_cannot_block():
+    from reloc.backbones import block_for_inference
+
+    with pytest.raises(ValueError, match="needs a backbone in eval mode"):
+        block_for_inference(build_backbone("small_cnn"), _probe())
+
+    class NoLayers(torch.nn.Module):
+        feature_dim = 3
+
+        def forward(self, x):
+            return x.mean((2, 3))
+
+    with pytest.raises(ValueError, match="has no sequential_layers"):
+        block_for_inference(NoLayers().eval(), _probe())
+
+    class WrongLayers(torch.nn.Module):  # its layers skip the scaling that forward applies
+        feature_dim = 3
+
+        def __init__(self):
+            super().__init__()
+            self.conv = torch.nn.Conv2d(3, 3, 3, padding=1)
+
+        def forward(self, x):
+            return 2 * self.conv(x).mean((2, 3))
+
+        def sequential_layers(self):
+            return [self.conv, torch.nn.AdaptiveAvgPool2d(1), torch.nn.Flatten()]
+
+    with pytest.raises(ValueError, match="do not compose to its forward"):
+        block_for_inference(WrongLayers().eval(), _probe(), min_bytes=1)
+
+
+def test_fuse_backbone_blocks_on_a_cpu_only_by_default():
+    from reloc.backbones import BlockedBackbone
+
+    model = CVAE(ModelConfig(backbone="small_cnn", image_size=96, freeze_backbone=True)).eval()
+    model.fuse_backbone()  # small_cnn at 96 px: 288 KB after its stem, below the threshold
+    assert model.backbone_fused and not isinstance(model.backbone, BlockedBackbone)
+    model = CVAE(ModelConfig(backbone="small_cnn", image_size=160, freeze_backbone=True)).eval()
+    images = (torch.rand(12, 160, 160, 3, generator=torch.Generator().manual_seed(1)) * 255).to(torch.uint8).numpy()
+    with torch.no_grad():
+        ref = model.features(images)
+        model.fuse_backbone()  # 800 KB after the stem: blocked
+        assert isinstance(model.backbone, BlockedBackbone) and model.backbone.block_images < 12
+        torch.testing.assert_close(model.features(images), ref, rtol=0, atol=1e-4)
+    unblocked = CVAE(ModelConfig(backbone="small_cnn", image_size=160, freeze_backbone=True)).eval()
+    unblocked.fuse_backbone(block=False)
+    assert not isinstance(unblocked.backbone, BlockedBackbone)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA not available")
+def test_fuse_backbone_on_cuda_neither_blocks_nor_uses_onednn():
+    from reloc.backbones import BlockedBackbone, _ConvAct
+
+    model = CVAE(ModelConfig(backbone="small_cnn", image_size=160, freeze_backbone=True)).to("cuda").eval()
+    images = (torch.rand(4, 160, 160, 3, generator=torch.Generator().manual_seed(1)) * 255).to(torch.uint8).numpy()
+    with torch.no_grad():
+        ref = model.features(images)
+        model.fuse_backbone()
+        torch.testing.assert_close(model.features(images), ref, rtol=0, atol=1e-4)
+    assert not isinstance(model.backbone, BlockedBackbone)
+    assert not any(isinstance(m, _ConvAct) for m in model.backbone.modules())
