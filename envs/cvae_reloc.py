@@ -170,9 +170,11 @@ class CVAERelocEnv(gym.Env):
       chunks whose backbone and scoring run concurrently, one intra-op thread each; it sets the
       process's torch threads to 1 (``None``/1: one batch, ``torch_threads`` threads). On 2 cores,
       ``inference_threads=2`` is the fastest setting measured (``examples/bench_env.py``).
-    * ``fuse_backbone``: run the model's frozen backbone with its BatchNorm folded into the
-      convolutions (:func:`reloc.backbones.fuse_for_inference`; the same features up to float
-      rounding, about 3e-6 relative, checked when the env loads); ``False`` runs it as trained.
+    * ``fuse_backbone``: run the model's frozen backbone as its inference twin
+      (:meth:`reloc.posemodel.PoseModel.fuse_backbone`: BatchNorm folded into the convolutions, on a
+      CPU the activations inside them and the high-resolution layers in blocks of images; the same
+      features up to float rounding, about 4e-6 relative, checked when the env loads); ``False``
+      runs it as trained.
     * ``render_backend``: ``"lean"`` (default, synth_scenes' fast renderer) or ``"pyrender"`` (its PBR
       path; other pixels, so use it with a model trained on it).
 

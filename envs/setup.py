@@ -92,7 +92,7 @@ def load_setup(cfg: EnvConfig) -> Setup:
         raise ValueError(f"{path} builds a {type(model).__name__}; CVAEReloc needs a CVAE")
     model.eval()
     if cfg.fuse_backbone and model.config.freeze_backbone:
-        model.fuse_backbone()  # BatchNorm folded: features 1.2x (single env) to 1.5x (batched) faster
+        model.fuse_backbone()  # BatchNorm folded, activations fused, blocked on a CPU (examples/bench_env.py)
     meta = blob.get("meta") or {}
     scene_meta = meta.get("scene_config") or {}
     family = cfg.scene_family or scene_meta.get("family", "corridor")

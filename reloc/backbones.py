@@ -18,11 +18,15 @@ classifies matplotlib's bundled photo ``grace_hopper.jpg`` as ImageNet class 652
 (tested). timm's PyTorch-padded ``efficientnet_lite0`` with the same weights does not (it says "bow tie").
 
 :func:`fuse_for_inference` returns a frozen backbone's inference twin: every BatchNorm folded into the
-convolution before it and timm's TensorFlow-"same" convolutions padding into one preallocated buffer
-instead of ``F.pad``'s fill-then-copy. The same function up to float rounding (checked on a probe batch
-when it is built). In the env (EfficientNet-Lite0, 128 px, ``examples/bench_env.py --threads 1``) it cut
-the backbone's time per image 1.2x in the single env and 1.5x in the batched K = 32 env. The training
-and benchmark stages keep the backbone as trained, so their numbers stay reproducible.
+convolution before it, timm's TensorFlow-"same" convolutions padding into one preallocated buffer
+instead of ``F.pad``'s fill-then-copy and, on a CPU, each ReLU / ReLU6 that follows a convolution
+applied inside that convolution's oneDNN kernel. :func:`block_for_inference` then runs the
+high-resolution first layers of a large CPU batch in blocks of a few images, whose activations stay in
+the caches (each backbone lists its layers in ``sequential_layers()``). Both give the same function up to
+float rounding, checked on probe batches when they are built. ``PoseModel.fuse_backbone`` applies both
+(blocking on a CPU only); ``examples/bench_env.py`` times each step (EfficientNet-Lite0, 128 px, batch
+32, one thread: 7.8 ms per image as trained, 5.4 folded, 4.0 with all three). The training and
+benchmark stages keep the backbone as trained, so their numbers stay reproducible.
 
 Downloads never happen silently offline: fetching ResNet-18 weights fails fast with
 :class:`PretrainedWeightsUnavailable` (a socket timeout bounds the attempt, and ``CVAE_RELOC_OFFLINE=1``
@@ -283,9 +287,9 @@ def _post_op(act: nn.Module) -> tuple[str, list[float]] | None:
 
 
 FUSED_ACTIVATION_MIN_BATCH = 4
-"""Smallest batch that runs a convolution and its activation in one oneDNN kernel: that kernel reorders the
-weights at every call, which made EfficientNet-Lite0 at 128 px 1.15x slower for one image (9.3 -> 10.8 ms
-on this 2-core Xeon, one thread), as fast for two, 1.03-1.1x faster from four on."""
+"""Smallest batch that runs a convolution and its activation in one oneDNN kernel. For one image that kernel
+made EfficientNet-Lite0 at 128 px 1.15x slower (9.3 -> 10.8 ms on this 2-core Xeon, one thread; perhaps
+its weight reordering at every call, not profiled), as fast for two, 1.03-1.1x faster from four on."""
 
 
 def _conv2d(x: torch.Tensor, conv: nn.Conv2d, padding, post: tuple[str, list[float]] | None) -> torch.Tensor:
