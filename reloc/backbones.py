@@ -25,7 +25,7 @@ high-resolution first layers of a large CPU batch in blocks of a few images, who
 the caches (each backbone lists its layers in ``sequential_layers()``). Both give the same function up to
 float rounding, checked on probe batches when they are built. ``PoseModel.fuse_backbone`` applies both
 (blocking on a CPU only); ``examples/bench_env.py`` times each step (EfficientNet-Lite0, 128 px, batch
-32, one thread: 7.8 ms per image as trained, 5.4 folded, 4.0 with all three). The training and
+32, one thread, two runs: 7.8-8.6 ms per image as trained, 5.4-6.1 folded, 4.0-4.3 with all three). The training and
 benchmark stages keep the backbone as trained, so their numbers stay reproducible.
 
 Downloads never happen silently offline: fetching ResNet-18 weights fails fast with
@@ -526,8 +526,8 @@ def block_for_inference(
     (B, 3, H, W): an input like the real ones (size, dtype, device, memory format); the sizes are measured
     on its first image, and the twin must reproduce ``backbone`` within ``rtol`` (relative to the largest
     output) on a seeded batch of one block plus one image shaped like it.
-    Measured (``examples/bench_env.py``): EfficientNet-Lite0 at 128 px, batch 32, 1.3x faster on this
-    2-core Xeon (blocks of 5 images through the first 40-channel stage).
+    Measured (``examples/bench_env.py``, EfficientNet-Lite0 at 128 px, batch 32, this 2-core Xeon): 1.3-1.4x
+    faster on one thread, 1.2x on two (blocks of 5 images through the first 40-channel block group).
     """
     if backbone.training:
         raise ValueError("block_for_inference needs a backbone in eval mode")
