@@ -140,8 +140,9 @@ class PoseModel(nn.Module):
 
     @torch.no_grad()
     def fuse_backbone(self, block: bool | None = None) -> None:
-        """Swap the frozen backbone for its inference twin: BatchNorm folded into the convolutions
-        (:func:`reloc.backbones.fuse_for_inference`) and, with ``block`` (default: on a CPU), its
+        """Swap the frozen backbone for its inference twin: BatchNorm folded into the convolutions and,
+        on a CPU, the activations inside them (:func:`reloc.backbones.fuse_for_inference`) and, with
+        ``block`` (default: on a CPU), its
         high-resolution layers run in blocks of images (:func:`reloc.backbones.block_for_inference`). The
         same features up to float rounding, checked on seeded probe images. For inference: the model can
         no longer be trained or saved."""
@@ -153,7 +154,9 @@ class PoseModel(nn.Module):
         S = self.config.image_size
         probe = torch.rand(2, 3, S, S, generator=g).to(self.device).contiguous(memory_format=torch.channels_last)
         fused = fuse_for_inference(self.backbone.eval(), probe)
-        if self.device.type == "cpu" if block is None else block:
+        if block is None:
+            block = self.device.type == "cpu"  # a GPU wants the whole batch in each kernel
+        if block:
             fused = block_for_inference(fused, probe)
         self.backbone = fused
         self.backbone_fused = True
