@@ -362,9 +362,8 @@ def _fuse_activations(module: nn.Module) -> int:
     fused = 0
     for parent in list(module.modules()):
         names = list(parent._modules)
-        if isinstance(
-            parent, nn.Sequential
-        ):  # applied in this order, each once: a folded BN's Identity between is skipped
+        # an nn.Sequential applies its modules in this order, each once: skip a folded BN's Identity between
+        if isinstance(parent, nn.Sequential):
             names = [n for n in names if not isinstance(parent._modules[n], nn.Identity)]
         for a, b in zip(names[:-1], names[1:]):
             conv, act = parent._modules[a], parent._modules[b]
@@ -406,8 +405,9 @@ def fuse_for_inference(
 
     With ``activations`` and a float32 CPU probe, each ReLU / ReLU6 registered right after a convolution
     then runs inside that convolution's oneDNN kernel (one pass over the output instead of two; the same
-    numbers here). That step is kept only if it passes the same check: a network that applies one
-    activation module in several places (torchvision's ResNet blocks) keeps its activations separate.
+    numbers here). That step is kept only if it passes the same check, on the probe and on the probe
+    repeated to :data:`FUSED_ACTIVATION_MIN_BATCH` images (the fused kernel's path): a network that applies
+    one activation module in several places (torchvision's ResNet blocks) keeps its activations separate.
     """
     if backbone.training:
         raise ValueError("fuse_for_inference needs a backbone in eval mode (BatchNorm with running statistics)")
@@ -447,7 +447,15 @@ def fuse_for_inference(
     if activations and _can_fuse_activations(probe):
         with_acts = copy.deepcopy(fused)
         pairs = _fuse_activations(with_acts)
-        err_acts = _relative_error(with_acts(probe), reference) if pairs else math.inf
+        err_acts = math.inf
+        if pairs:  # checked below and from FUSED_ACTIVATION_MIN_BATCH images on (the oneDNN kernel's path)
+            fmt = (
+                torch.channels_last
+                if probe.is_contiguous(memory_format=torch.channels_last)
+                else torch.contiguous_format
+            )
+            big = probe.repeat(-(-FUSED_ACTIVATION_MIN_BATCH // probe.shape[0]), 1, 1, 1).contiguous(memory_format=fmt)
+            err_acts = max(_relative_error(with_acts(probe), reference), _relative_error(with_acts(big), backbone(big)))
         if err_acts <= rtol:  # else an activation module is applied elsewhere too (e.g. ResNet's shared ReLU)
             logger.debug("%d convolution + activation pairs fused, relative error %.1e", pairs, err_acts)
             return with_acts
@@ -548,8 +556,7 @@ def block_for_inference(
     fmt = torch.channels_last if probe.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
     check = torch.rand((block_images + 1, *probe.shape[1:]), generator=torch.Generator().manual_seed(0))
     check = check.to(probe.device, probe.dtype).contiguous(memory_format=fmt)
-    reference, out = backbone(check), twin(check)
-    err = float((out - reference).abs().max() / reference.abs().max().clamp_min(1e-12))
+    err = _relative_error(twin(check), backbone(check))
     if not err <= rtol:
         raise ValueError(
             f"the blocked {type(backbone).__name__} differs from it by {err:.1e} (relative) on the probe batch, more "
