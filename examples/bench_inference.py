@@ -1,0 +1,226 @@
+"""Where the batched env's inference time goes, per core (prints JSON + Markdown).
+
+    python examples/bench_inference.py [--repeats 7] [--out inference.json]
+
+On one intra-op thread, with the bundled model as the env runs it (``fuse_backbone=True``), N = M = 32:
+
+* the fp32 GEMM rate of the decoder's shape (1024 x 256 x 256 plus bias, ``torch.addmm``) against the
+  machine's matmul peak (best of 2048^3 and 1024^3 products): how close the scoring's GEMMs run to it,
+  and the scoring's floor per image (its FLOPs at that rate);
+* ms per image of the backbone and of the scoring at batch 32 and 1;
+* the same 32 images in one thread against two chunks of 16 in two threads (one intra-op thread
+  each, as ``inference_threads=2`` runs them): how much the chunks slow each other down;
+* the backbone with each convolution's activation in its oneDNN kernel against in place after it, at
+  batch 1, 2, 4 and 8 (the evidence for :data:`reloc.backbones.FUSED_ACTIVATION_MIN_BATCH`; the path
+  is switched by setting that threshold).
+
+Every measurement runs ``--repeats`` times in interleaved rounds; the median is reported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import gymnasium as gym
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+import envs  # noqa: F401  (registers CVAEReloc-v0)
+from reloc import backbones
+from reloc.io import atomic_write_json, check_output_file
+from reloc.runtime import set_threads
+
+logger = logging.getLogger("bench_inference")
+
+N = M = 32
+K = 32
+
+
+def _median(times: list[float]) -> float:
+    return sorted(times)[len(times) // 2]
+
+
+def _rounds(fns: dict, repeats: int, per_call: float = 1.0, calls: int = 1) -> dict[str, float]:
+    """Median over ``repeats`` interleaved rounds of each fn's time (seconds / ``per_call``)."""
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for fn in fns.values():
+        fn()
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            t = time.perf_counter()
+            for _ in range(calls):
+                fn()
+            times[name].append((time.perf_counter() - t) / calls / per_call)
+    return {name: _median(v) for name, v in times.items()}
+
+
+def gemm_rates(repeats: int) -> dict:
+    """GFLOP/s of the decoder's hidden-layer GEMM and of the square matmul peak, one thread."""
+    rows, h = 1024, 256
+    a, w, b = torch.randn(rows, h), torch.randn(h, h), torch.randn(h)
+    out = torch.empty(rows, h)
+    sq = {n: (torch.randn(n, n), torch.randn(n, n)) for n in (1024, 2048)}
+    t = _rounds(
+        {
+            "decoder": lambda: [torch.addmm(b, a, w.t(), out=out) for _ in range(20)],
+            **{f"{n}^3": (lambda x=x, y=y: x @ y) for n, (x, y) in sq.items()},
+        },
+        repeats,
+    )
+    decoder = 20 * 2 * rows * h * h / t["decoder"] / 1e9
+    peak = max(2 * n**3 / t[f"{n}^3"] / 1e9 for n in sq)
+    return {"decoder_gemm_gflops": decoder, "matmul_peak_gflops": peak, "decoder_fraction_of_peak": decoder / peak}
+
+
+@torch.no_grad()
+def main(repeats: int = 7, out: str | None = None) -> dict:
+    if out:
+        check_output_file(out, "--out", suffix=".json")
+    set_threads(1)
+    env = gym.make("CVAEReloc-v0", n_samples=N, m_samples=M)
+    model = env.unwrapped.model
+    S = model.config.image_size
+    x = torch.rand(K, 3, S, S, generator=torch.Generator().manual_seed(0)).contiguous(memory_format=torch.channels_last)
+    feats = model.normalize_features(model.backbone(x))
+    gens = [torch.Generator().manual_seed(i) for i in range(K)]
+
+    def score(a: int, b: int):
+        return model.epistemic_score(features=feats[a:b], n=N, m=M, generator=gens[a:b], return_samples=True)
+
+    def both(a: int, b: int):
+        f = model.normalize_features(model.backbone(x[a:b]))
+        return model.epistemic_score(features=f, n=N, m=M, generator=gens[a:b], return_samples=True)
+
+    result: dict = {"threads": 1, "n_samples": N, "m_samples": M, "batch": K, "repeats": repeats}
+    result["gemm"] = gemm_rates(repeats)
+    with FlopCounterMode(display=False) as fc:
+        score(0, K)
+    result["scoring_gflop_per_image"] = fc.get_total_flops() / K / 1e9
+
+    alone = _rounds(
+        {
+            "backbone, batch 32": lambda: model.backbone(x),
+            "scoring, batch 32": lambda: score(0, K),
+        },
+        repeats,
+        per_call=K / 1000,
+    )
+    alone.update(
+        _rounds(
+            {"backbone, batch 1": lambda: model.backbone(x[:1]), "scoring, batch 1": lambda: score(0, 1)},
+            repeats,
+            per_call=1 / 1000,
+            calls=8,
+        )
+    )
+    result["ms_per_image_alone"] = alone
+    result["scoring_floor_ms_per_image"] = (
+        1000 * result["scoring_gflop_per_image"] / result["gemm"]["decoder_gemm_gflops"]
+    )
+
+    pool = ThreadPoolExecutor(1, initializer=torch.set_num_threads, initargs=(1,))
+
+    def chunked(fn):
+        def run():
+            f = pool.submit(fn, K // 2, K)
+            fn(0, K // 2)
+            f.result()
+
+        return run
+
+    parallel = _rounds(
+        {
+            "backbone, 1 thread": lambda: model.backbone(x),
+            "backbone, 2 chunk threads": chunked(lambda a, b: model.backbone(x[a:b])),
+            "scoring, 1 thread": lambda: score(0, K),
+            "scoring, 2 chunk threads": chunked(score),
+            "both, 1 thread": lambda: both(0, K),
+            "both, 2 chunk threads": chunked(both),
+        },
+        repeats,
+        per_call=K / 1000,
+    )
+    pool.shutdown()
+    result["ms_per_image_wall_chunks"] = parallel
+    result["chunk_speedup"] = {
+        part: parallel[f"{part}, 1 thread"] / parallel[f"{part}, 2 chunk threads"]
+        for part in ("backbone", "scoring", "both")
+    }
+
+    kernel = {}
+    threshold = backbones.FUSED_ACTIVATION_MIN_BATCH
+    try:
+        for b in (1, 2, 4, 8):
+            xb = x[:b]
+
+            def with_path(min_batch: int, xb=xb):
+                def run():
+                    backbones.FUSED_ACTIVATION_MIN_BATCH = min_batch
+                    model.backbone(xb)
+
+                return run
+
+            t = _rounds(
+                {"one kernel": with_path(1), "two passes": with_path(10**9)},
+                repeats,
+                per_call=b / 1000,
+                calls=max(1, 8 // b),
+            )
+            kernel[f"batch {b}"] = {**t, "two passes / one kernel": t["two passes"] / t["one kernel"]}
+    finally:
+        backbones.FUSED_ACTIVATION_MIN_BATCH = threshold
+    result["activation_kernel_ms_per_image"] = kernel
+    env.close()
+    result["markdown"] = markdown(result)
+    if out:
+        atomic_write_json(out, result)
+    return result
+
+
+def markdown(r: dict) -> str:
+    g = r["gemm"]
+    a, c = r["ms_per_image_alone"], r["ms_per_image_wall_chunks"]
+    lines = [
+        f"One intra-op thread, N = M = {r['n_samples']}, medians of {r['repeats']} interleaved rounds",
+        "",
+        f"Decoder GEMM (1024 x 256 x 256): {g['decoder_gemm_gflops']:.0f} GFLOP/s = "
+        f"{100 * g['decoder_fraction_of_peak']:.0f} % of the matmul peak {g['matmul_peak_gflops']:.0f}; scoring "
+        f"{r['scoring_gflop_per_image']:.2f} GFLOP/image -> floor {r['scoring_floor_ms_per_image']:.2f} ms/image "
+        f"at that rate, measured {a['scoring, batch 32']:.2f} at batch 32 and {a['scoring, batch 1']:.2f} at batch 1; "
+        f"backbone {a['backbone, batch 32']:.2f} / {a['backbone, batch 1']:.2f} ms/image",
+        "",
+        "| 32 images, wall ms per image | 1 thread | 2 chunk threads | speedup |",
+        "|---|---|---|---|",
+    ]
+    for part in ("backbone", "scoring", "both"):
+        lines.append(
+            f"| {part} | {c[f'{part}, 1 thread']:.2f} | {c[f'{part}, 2 chunk threads']:.2f} | "
+            f"{r['chunk_speedup'][part]:.2f}x |"
+        )
+    lines += ["", "| backbone ms per image | one oneDNN kernel | two passes | two / one |", "|---|---|---|---|"]
+    for b, t in r["activation_kernel_ms_per_image"].items():
+        lines.append(f"| {b} | {t['one kernel']:.2f} | {t['two passes']:.2f} | {t['two passes / one kernel']:.2f} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeats", type=int, default=7, help="interleaved rounds (median reported)")
+    ap.add_argument("--out", help="also write the JSON here")
+    ap.add_argument("-v", "--verbose", action="store_true")
+    args = ap.parse_args()
+    if args.repeats < 1:
+        ap.error("--repeats must be >= 1")
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
+    )
+    try:
+        res = main(args.repeats, args.out)
+    except ValueError as e:  # a bad --out
+        ap.exit(2, f"bench_inference.py: error: {e}\n")
+    print(json.dumps({k: v for k, v in res.items() if k != "markdown"}, indent=1))
+    print(res["markdown"])
