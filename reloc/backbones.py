@@ -287,9 +287,9 @@ def _post_op(act: nn.Module) -> tuple[str, list[float]] | None:
 
 
 FUSED_ACTIVATION_MIN_BATCH = 4
-"""Smallest batch that runs a convolution and its activation in one oneDNN kernel. For one image that kernel
-made EfficientNet-Lite0 at 128 px 1.15x slower (9.3 -> 10.8 ms on this 2-core Xeon, one thread; perhaps
-its weight reordering at every call, not profiled), as fast for two, 1.03-1.1x faster from four on."""
+"""Smallest batch that runs a convolution and its activation in one oneDNN kernel. ``examples/bench_inference.py``
+(EfficientNet-Lite0, 128 px, one thread, this 2-core Xeon): for one image the kernel is slower (two
+passes take 0.85-0.87x its time; not profiled), for two about as fast, from four on 1.03-1.4x faster."""
 
 
 def _conv2d(x: torch.Tensor, conv: nn.Conv2d, padding, post: tuple[str, list[float]] | None) -> torch.Tensor:
