@@ -12,7 +12,11 @@ On one intra-op thread, with the bundled model as the env runs it (``fuse_backbo
   each, as ``inference_threads=2`` runs them): how much the chunks slow each other down;
 * the backbone with each convolution's activation in its oneDNN kernel against in place after it, at
   batch 1, 2, 4 and 8 (the evidence for :data:`reloc.backbones.FUSED_ACTIVATION_MIN_BATCH`; the path
-  is switched by setting that threshold).
+  is switched by setting that threshold);
+* each TensorFlow-"same" convolution of the backbone (its stride-2 layers) on the input it gets in a
+  batch-32 step, as the twin runs it (depthwise: a zero tap, no copy; the stem: a zero-bordered buffer)
+  against the same kernel on an ``F.pad`` copy of the input (timm's way), and whether the two give
+  the same bits.
 
 Every measurement runs ``--repeats`` times in interleaved rounds; the median is reported.
 """
@@ -27,6 +31,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import gymnasium as gym
 import torch
+import torch.nn.functional as F
 from torch.utils.flop_counter import FlopCounterMode
 
 import envs  # noqa: F401  (registers CVAEReloc-v0)
@@ -174,11 +179,55 @@ def main(repeats: int = 7, out: str | None = None) -> dict:
     finally:
         backbones.FUSED_ACTIVATION_MIN_BATCH = threshold
     result["activation_kernel_ms_per_image"] = kernel
+    result["same_padding_ms"] = same_padding(model.backbone, x, repeats)
     env.close()
     result["markdown"] = markdown(result)
     if out:
         atomic_write_json(out, result)
     return result
+
+
+def _padded_copy_conv(module: backbones._SamePaddedConv, x: torch.Tensor) -> torch.Tensor:
+    """``module``'s convolution on an ``F.pad`` copy of ``x`` (timm's ``Conv2dSame``), the same kernel."""
+    c = module.conv
+    ph = backbones._same_padding(x.shape[-2], c.weight.shape[-2], c.stride[0], c.dilation[0])
+    pw = backbones._same_padding(x.shape[-1], c.weight.shape[-1], c.stride[1], c.dilation[1])
+    xp = F.pad(x, (pw // 2, pw - pw // 2, ph // 2, ph - ph // 2))
+    return backbones._conv2d(xp, c, (0, 0), module.post)
+
+
+def same_padding(backbone: torch.nn.Module, x: torch.Tensor, repeats: int) -> dict:
+    """ms per call of each same-padded convolution on the input it gets from ``backbone(x)``."""
+    inputs: list[tuple[str, torch.nn.Module, torch.Tensor]] = []
+    handles = [
+        m.register_forward_pre_hook(lambda m, a, name=name: inputs.append((name, m, a[0])) and None)
+        for name, m in backbone.named_modules()
+        if isinstance(m, backbones._SamePaddedConv)
+    ]
+    try:
+        backbone(x)
+    finally:
+        for h in handles:
+            h.remove()
+    seen, out = set(), {}
+    for name, m, xi in inputs:  # a blocked layer runs once per block: time its first block
+        if name in seen:
+            continue
+        seen.add(name)
+        c = m.conv
+        key = f"{tuple(xi.shape)} k{c.weight.shape[-1]} s{c.stride[0]} groups {c.groups}"
+        t = _rounds(
+            {"twin": lambda m=m, xi=xi: m(xi), "F.pad copy": lambda m=m, xi=xi: _padded_copy_conv(m, xi)},
+            repeats,
+            per_call=1 / 1000,
+            calls=5,
+        )
+        out[key] = {
+            **t,
+            "copy / twin": t["F.pad copy"] / t["twin"],
+            "same bits": bool(torch.equal(m(xi), _padded_copy_conv(m, xi))),
+        }
+    return out
 
 
 def markdown(r: dict) -> str:
@@ -204,6 +253,15 @@ def markdown(r: dict) -> str:
     lines += ["", "| backbone ms per image | one oneDNN kernel | two passes | two / one |", "|---|---|---|---|"]
     for b, t in r["activation_kernel_ms_per_image"].items():
         lines.append(f"| {b} | {t['one kernel']:.2f} | {t['two passes']:.2f} | {t['two passes / one kernel']:.2f} |")
+    lines += [
+        "",
+        "| same-padded convolution (input, kernel) | twin ms | F.pad copy ms | copy / twin | same bits |",
+        "|---|---|---|---|---|",
+    ]
+    for key, t in r["same_padding_ms"].items():
+        lines.append(
+            f"| {key} | {t['twin']:.3f} | {t['F.pad copy']:.3f} | {t['copy / twin']:.2f}x | {t['same bits']} |"
+        )
     return "\n".join(lines)
 
 

@@ -18,8 +18,8 @@ classifies matplotlib's bundled photo ``grace_hopper.jpg`` as ImageNet class 652
 (tested). timm's PyTorch-padded ``efficientnet_lite0`` with the same weights does not (it says "bow tie").
 
 :func:`fuse_for_inference` returns a frozen backbone's inference twin: every BatchNorm folded into the
-convolution before it, timm's TensorFlow-"same" convolutions padding into one preallocated buffer
-instead of ``F.pad``'s fill-then-copy and, on a CPU, each ReLU / ReLU6 that follows a convolution
+convolution before it, timm's TensorFlow-"same" depthwise convolutions run without a padded copy of their
+input (an odd padding becomes a zero tap of the kernel) and, on a CPU, each ReLU / ReLU6 that follows a convolution
 applied inside that convolution's oneDNN kernel. :func:`block_for_inference` then runs the
 high-resolution first layers of a large CPU batch in blocks of a few images, whose activations stay in
 the caches (each backbone lists its layers in ``sequential_layers()``). Both give the same function up to
@@ -292,15 +292,23 @@ FUSED_ACTIVATION_MIN_BATCH = 4
 passes take 0.85-0.87x its time; not profiled), for two about as fast, from four on 1.03-1.4x faster."""
 
 
-def _conv2d(x: torch.Tensor, conv: nn.Conv2d, padding, post: tuple[str, list[float]] | None) -> torch.Tensor:
-    """``conv``'s convolution of ``x`` with this padding, then the activation ``post``: for a batch of at
-    least :data:`FUSED_ACTIVATION_MIN_BATCH` in the same oneDNN kernel (``torch.ops.mkldnn._convolution_pointwise``,
-    the op torch.compile emits for this pattern), else in place after it."""
+def _conv2d(
+    x: torch.Tensor,
+    conv: nn.Conv2d,
+    padding,
+    post: tuple[str, list[float]] | None,
+    weight: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """``conv``'s convolution of ``x`` (with ``weight`` instead of its own if given) and this padding, then the
+    activation ``post``: for a batch of at least :data:`FUSED_ACTIVATION_MIN_BATCH` in the same oneDNN kernel
+    (``torch.ops.mkldnn._convolution_pointwise``, the op torch.compile emits for this pattern), else in place
+    after it."""
+    weight = conv.weight if weight is None else weight
     if post is not None and x.shape[0] >= FUSED_ACTIVATION_MIN_BATCH:
         return torch.ops.mkldnn._convolution_pointwise(
-            x, conv.weight, conv.bias, list(padding), list(conv.stride), list(conv.dilation), conv.groups, *post, ""
+            x, weight, conv.bias, list(padding), list(conv.stride), list(conv.dilation), conv.groups, *post, ""
         )
-    y = F.conv2d(x, conv.weight, conv.bias, conv.stride, padding, conv.dilation, conv.groups)
+    y = F.conv2d(x, weight, conv.bias, conv.stride, padding, conv.dilation, conv.groups)
     if post is None:
         return y
     return F.relu_(y) if post[0] == "relu" else F.hardtanh_(y, *post[1])
@@ -327,10 +335,23 @@ class _ConvAct(nn.Module):
         return _conv2d(x, self.conv, self.conv.padding, self.post)
 
 
+def _same_padding(size: int, kernel: int, stride: int, dilation: int) -> int:
+    """TensorFlow "same" padding in total along one axis (the near side gets ``total // 2``)."""
+    return max((math.ceil(size / stride) - 1) * stride + (kernel - 1) * dilation + 1 - size, 0)
+
+
 class _SamePaddedConv(nn.Module):
-    """A convolution with TensorFlow "same" padding (timm's ``Conv2dSame``) that writes its input into a
-    preallocated padded buffer (borders zeroed, interior copied once) instead of ``F.pad``'s fill of the
-    whole tensor and copy; same output. ``post``: an activation applied in the convolution's kernel."""
+    """A convolution with TensorFlow "same" padding (timm's ``Conv2dSame``), grouped ones without a padded copy.
+
+    An even total pads both sides equally, which the convolution does itself. An odd total (every
+    stride-2 layer of EfficientNet-Lite on even sizes) pads the far side by one more than the near side.
+    A grouped (depthwise) convolution runs that as the far side's padding on both sides with a zero tap
+    prepended to its kernel along that axis, which moves every window one step towards the far side:
+    each output sums the same products as timm's ``F.pad`` then convolution, plus zeros (the same bits
+    in this oneDNN build). Its layers are memory-bound, so the extra tap costs less than the copy: 1.7-2.5x
+    faster on EfficientNet-Lite0's depthwise stride-2 layers (``examples/bench_inference.py``). A dense
+    kernel (the stem: 3 input channels, whose 3x3 kernel would do 16/9 of its products) and a dilated
+    one write a zero-bordered buffer instead. ``post``: an activation applied in the convolution's kernel."""
 
     def __init__(self, conv: nn.Conv2d, post: tuple[str, list[float]] | None = None) -> None:
         super().__init__()
@@ -340,17 +361,15 @@ class _SamePaddedConv(nn.Module):
         c = self.conv
         ih, iw = x.shape[-2:]
         (kh, kw), (sh, sw), (dh, dw) = c.weight.shape[-2:], c.stride, c.dilation
-        ph = max((math.ceil(ih / sh) - 1) * sh + (kh - 1) * dh + 1 - ih, 0)
-        pw = max((math.ceil(iw / sw) - 1) * sw + (kw - 1) * dw + 1 - iw, 0)
-        if ph == 0 and pw == 0:
-            return _conv2d(x, c, (0, 0), self.post)
+        ph, pw = _same_padding(ih, kh, sh, dh), _same_padding(iw, kw, sw, dw)
+        tap_h, tap_w = ph % 2, pw % 2
+        if not (tap_h or tap_w) or (c.groups > 1 and dh == dw == 1):
+            weight = F.pad(c.weight, (tap_w, 0, tap_h, 0)) if tap_h or tap_w else None
+            return _conv2d(x, c, ((ph + 1) // 2, (pw + 1) // 2), self.post, weight)
         top, left = ph // 2, pw // 2
         fmt = torch.channels_last if x.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
-        buf = torch.empty((x.shape[0], x.shape[1], ih + ph, iw + pw), dtype=x.dtype, device=x.device, memory_format=fmt)
-        buf[:, :, :top].zero_()
-        buf[:, :, top + ih :].zero_()
-        buf[:, :, top : top + ih, :left].zero_()
-        buf[:, :, top : top + ih, left + iw :].zero_()
+        shape = (x.shape[0], x.shape[1], ih + ph, iw + pw)
+        buf = torch.empty(shape, dtype=x.dtype, device=x.device, memory_format=fmt).zero_()
         buf[:, :, top : top + ih, left : left + iw] = x
         return _conv2d(buf, c, (0, 0), self.post)
 

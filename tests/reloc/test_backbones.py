@@ -150,13 +150,16 @@ def test_same_padded_conv_equals_timms_conv2d_same():
     from reloc.backbones import _SamePaddedConv
 
     torch.manual_seed(0)
-    for k, s, groups in ((3, 2, 1), (5, 2, 8), (3, 1, 8), (5, 1, 1)):
-        conv = Conv2dSame(8, 8, k, stride=s, groups=groups, bias=True).eval()
+    # odd totals (a zero tap), even ones, none; dilated with an odd total (the zero-bordered buffer)
+    for k, s, d, groups in ((3, 2, 1, 1), (5, 2, 1, 8), (3, 1, 1, 8), (5, 1, 1, 1), (4, 1, 1, 8), (3, 2, 2, 8)):
+        conv = Conv2dSame(8, 8, k, stride=s, dilation=d, groups=groups, bias=True).eval()
         ours = _SamePaddedConv(conv)
-        for h, w in ((16, 16), (15, 17)):
+        for h, w in ((16, 16), (15, 17), (1, 2)):
             for x in (torch.randn(2, 8, h, w), torch.randn(2, 8, h, w).contiguous(memory_format=torch.channels_last)):
                 with torch.no_grad():
-                    torch.testing.assert_close(ours(x), conv(x), rtol=0, atol=1e-6)
+                    out = ours(x)
+                    assert out.shape == conv(x).shape
+                    torch.testing.assert_close(out, conv(x), rtol=0, atol=1e-6)
 
 
 def test_fuse_refuses_a_training_backbone_and_a_module_applied_out_of_registration_order():
