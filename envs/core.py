@@ -7,12 +7,15 @@ from its own torch generator (a list of generators into the CVAE, see :mod:`relo
 from that camera's ``np_random`` at each reset, so camera i of a vector env equals a single env
 seeded the same way (up to the rounding of batched kernels).
 
-With ``inference_threads = W > 1`` (CPU only) the k images are split into W contiguous chunks whose
-backbone and scoring run concurrently, one chunk in the calling thread and the others in W - 1 threads of
-a pool, each with one torch intra-op thread (the process is set to one), so that a process kept at one
-thread (the setting for shared cores) still uses every core; ``examples/bench_env.py`` measures it
-against one batch on the process's intra-op threads. A camera's draws come from its own generator, so a
-chunked step equals an unchunked one up to the rounding of the batch size.
+With ``inference_threads = W > 1`` (CPU only) the k cameras are split into W contiguous chunks whose
+backbone, scoring and summary (:func:`envs.observation.summarize`) run concurrently, the first W - 1 in
+the threads of a pool and the last in the calling thread, each with one torch intra-op thread (the
+process is set to one), so that a process kept at one thread (the setting for shared cores) still uses
+every core. The calling thread renders the chunks one after the other and hands each to its thread as
+soon as its views exist, so rendering overlaps inference. ``examples/bench_env.py`` measures it against
+one batch on the process's intra-op threads. A camera's draws come from its own generator and its views
+do not depend on the others rendered with them, so a chunked step equals an unchunked one up to the
+rounding of the batch size.
 
 State per camera: centre (3,), yaw / pitch / roll (rad), light scale, the previous uncertainty
 (for the rewards) and the last frame (for ``render()``).
@@ -133,28 +136,39 @@ class RelocCore:
             self._renderer = get_renderer(S, S, self.setup.yfov_deg, backend=self.cfg.render_backend)
         return self._renderer
 
-    def _render(self, world_from_cam: np.ndarray, light_scale: np.ndarray) -> np.ndarray:
-        """The k views (k, H, W, 3) uint8 in one ``render_many`` call (one light scale per view)."""
-        return self.renderer.render_many(self.scene, world_from_cam, light_scale=np.asarray(light_scale, dtype=float))
-
     @torch.no_grad()
     def observe(self, idx: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         """Render, localize and score cameras ``idx`` (k,). -> (observation, info) entries of shape (k, ...).
 
-        ``info`` lacks ``collision`` (the caller knows it); ``success`` is computed here.
+        ``info`` lacks ``collision`` (the caller knows it); ``success`` is computed here. In
+        ``inference_threads`` chunks when there are more than one (see the module docstring): the calling
+        thread renders the chunks in order and hands each to a pool thread as soon as its views exist, so
+        the rendering of the next chunk overlaps the inference of the previous one; the last chunk runs
+        in the calling thread. The timings then add each inference phase's mean over the chunks (close
+        to its share of the wall time) and every chunk's render.
         """
         idx = np.asarray(idx, dtype=np.int64)
-        t0 = time.perf_counter()
         T = self.world_from_cam(idx)
         light = self.light_scale[idx].copy()
-        images = self._render(T, light)
+        generators = [self.generators[i] for i in idx]
+        bounds = np.linspace(0, len(idx), min(self.inference_threads, len(idx)) + 1).round().astype(int)
+        chunks = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+        pool = self._inference_pool() if len(chunks) > 1 else None
+        futures, images = [], []
+        for j, c in enumerate(chunks):
+            images.append(self._render(T[c], light[c]))
+            args = (images[-1], generators[c], T[c])
+            futures.append(pool.submit(self._infer_chunk, *args) if j < len(chunks) - 1 else self._infer_chunk(*args))
+        parts = [f.result() for f in futures[:-1]] + [futures[-1]]
+        images = images[0] if len(images) == 1 else np.concatenate(images)
         if self.timings is not None:
-            self.timings["render"] = self.timings.get("render", 0.0) + (time.perf_counter() - t0)
-        score, samples, log_lik = self._infer(images, [self.generators[i] for i in idx])
+            for j, phase in enumerate(("backbone", "scoring")):
+                self.timings[phase] = self.timings.get(phase, 0.0) + sum(p[-1][j] for p in parts) / len(parts)
+        score = np.concatenate([p[0] for p in parts])
+        samples, log_lik = (torch.cat([p[j] for p in parts]) for j in (1, 2))
+        obs, info = ({key: np.concatenate([p[j][key] for p in parts]) for key in parts[0][j]} for j in (3, 4))
         cfg = self.cfg
-        score = score.to("cpu", torch.float64).numpy()
         uncertainty = uncertainty_from_score(score)
-        obs, info = summarize(samples, T, self.t_lo, self.t_hi, self._spread_high)
         d_m, d_deg = distance_to_trajectory(T, self.mapped_reference)
         obs["uncertainty"] = uncertainty[:, None].astype(np.float32)
         if cfg.include_image:
@@ -177,44 +191,38 @@ class RelocCore:
         self._remember(idx, images, samples, log_lik, info)
         return obs, info
 
-    def _infer(
-        self, images: np.ndarray, generators: list[torch.Generator]
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Backbone and scoring of k images (k, H, W, 3). -> score (k,), samples (k, N, 4, 4), log-lik (k, N).
-
-        In ``inference_threads`` chunks when there are more than one (see the module docstring); the
-        timings then add each phase's mean over the chunks (close to its share of the wall time)."""
-        bounds = np.linspace(0, len(images), min(self.inference_threads, len(images)) + 1).round().astype(int)
-        chunks = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
-        if len(chunks) == 1:
-            parts = [self._infer_chunk(images, generators)]
-        else:
-            if self._pool is None:
-                self._pool = ThreadPoolExecutor(
-                    self.inference_threads - 1,
-                    thread_name_prefix="cvae-reloc-inference",
-                    initializer=torch.set_num_threads,  # per thread: OpenMP and MKL keep one pool per caller
-                    initargs=(1,),
-                )
-            if torch.get_num_threads() != 1 and not self._warned_threads:
-                self._warned_threads = True
-                logger.warning(
-                    "torch's intra-op threads were set to %d after the env set them to 1 for inference_threads=%d; "
-                    "the inference threads now oversubscribe the cores",
-                    torch.get_num_threads(),
-                    self.inference_threads,
-                )
-            futures = [self._pool.submit(self._infer_chunk, images[c], generators[c]) for c in chunks[1:]]
-            parts = [self._infer_chunk(images[chunks[0]], generators[chunks[0]])]
-            parts += [f.result() for f in futures]
+    def _render(self, world_from_cam: np.ndarray, light_scale: np.ndarray) -> np.ndarray:
+        """The k views (k, H, W, 3) uint8 in one ``render_many`` call (one light scale per view)."""
+        t0 = time.perf_counter()
+        images = self.renderer.render_many(self.scene, world_from_cam, light_scale=np.asarray(light_scale, dtype=float))
         if self.timings is not None:
-            for j, phase in enumerate(("backbone", "scoring")):
-                self.timings[phase] = self.timings.get(phase, 0.0) + sum(p[3][j] for p in parts) / len(parts)
-        return tuple(torch.cat([p[j] for p in parts]) for j in range(3))
+            self.timings["render"] = self.timings.get("render", 0.0) + (time.perf_counter() - t0)
+        return images
+
+    def _inference_pool(self) -> ThreadPoolExecutor:
+        """The ``inference_threads - 1`` pool threads of chunked inference (one intra-op thread each)."""
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(
+                self.inference_threads - 1,
+                thread_name_prefix="cvae-reloc-inference",
+                initializer=torch.set_num_threads,  # per thread: OpenMP and MKL keep one pool per caller
+                initargs=(1,),
+            )
+        if torch.get_num_threads() != 1 and not self._warned_threads:
+            self._warned_threads = True
+            logger.warning(
+                "torch's intra-op threads were set to %d after the env set them to 1 for inference_threads=%d; "
+                "the inference threads now oversubscribe the cores",
+                torch.get_num_threads(),
+                self.inference_threads,
+            )
+        return self._pool
 
     @torch.no_grad()
-    def _infer_chunk(self, images: np.ndarray, generators: list[torch.Generator]):
-        """-> (score, samples, log_lik, (backbone seconds, scoring seconds)) of one chunk."""
+    def _infer_chunk(self, images: np.ndarray, generators: list[torch.Generator], world_from_cam: np.ndarray):
+        """Backbone, scoring and summary of one chunk of k images (k, H, W, 3) with true poses (k, 4, 4).
+        -> (score (k,) float64, samples (k, N, 4, 4), log-lik (k, N), observation entries, info entries
+        (:func:`envs.observation.summarize`), (backbone seconds, scoring seconds))."""
         cuda = self.setup.device.type == "cuda" and self.timings is not None
         t0 = time.perf_counter()
         feats = self.model.features(images)
@@ -226,7 +234,9 @@ class RelocCore:
         )
         if cuda:
             torch.cuda.synchronize(self.setup.device)
-        return score, samples, log_lik, (t1 - t0, time.perf_counter() - t1)
+        t2 = time.perf_counter()
+        obs, info = summarize(samples, world_from_cam, self.t_lo, self.t_hi, self._spread_high)
+        return score.to("cpu", torch.float64).numpy(), samples, log_lik, obs, info, (t1 - t0, t2 - t1)
 
     def _remember(self, idx, images, samples, log_lik, info) -> None:
         self._last_images[idx] = images

@@ -104,8 +104,9 @@ def test_env_i_equals_a_sync_vector_env_of_single_envs(vec_kwargs, mode):
 
 
 def test_inference_threads_split_the_batch_and_give_the_same_numbers(vec_kwargs):
-    """inference_threads=3 on 5 cameras: chunks of 2, 2, 1 run in the caller and 2 pool threads, each
-    with one intra-op thread; the numbers equal one batch's (up to FLOAT_ATOL) and close stops the pool."""
+    """inference_threads=3 on 5 cameras: chunks of 2, 1, 2, each rendered on its own (in order) and run in
+    2 pool threads and the caller, each with one intra-op thread; the numbers equal one batch's (up to
+    FLOAT_ATOL) and close stops the pool."""
     threads = torch.get_num_threads()
     try:
         a = CVAERelocVectorEnv(5, **vec_kwargs)
@@ -118,6 +119,8 @@ def test_inference_threads_split_the_batch_and_give_the_same_numbers(vec_kwargs)
         pool = [t for t in threading.enumerate() if t.name.startswith("cvae-reloc-inference")]
         assert len(pool) == 2, pool
         b.core.timings = {}
+        render_many, views = b.core.renderer.render_many, []
+        b.core.renderer.render_many = lambda scene, T, **kw: views.append(len(T)) or render_many(scene, T, **kw)
         rng = np.random.default_rng(1)
         for t in range(6):
             actions = rng.integers(0, 8, 5)
@@ -125,6 +128,7 @@ def test_inference_threads_split_the_batch_and_give_the_same_numbers(vec_kwargs)
             assert_batches_match(ra[0], rb[0], f"step {t} obs")
             assert_batches_match(ra[4], rb[4], f"step {t} info")
             np.testing.assert_allclose(ra[1], rb[1], rtol=0, atol=FLOAT_ATOL)
+        assert views == [5, 2, 1, 2] * 6  # the renderer is shared: a's one call, then one per chunk of b
         assert set(b.core.timings) == {"render", "backbone", "scoring"}
         a.close()
         b.close()
