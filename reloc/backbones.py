@@ -25,7 +25,7 @@ high-resolution first layers of a large CPU batch in blocks of a few images, who
 the caches (each backbone lists its layers in ``sequential_layers()``). Both give the same function up to
 float rounding, checked on probe batches when they are built. ``PoseModel.fuse_backbone`` applies both
 (blocking on a CPU only); ``examples/bench_env.py`` times each step (EfficientNet-Lite0, 128 px, batch
-32, one thread, two runs: 7.8-8.6 ms per image as trained, 5.4-6.1 folded, 4.0-4.3 with all three). The training and
+32, one thread, two runs: 7.2-7.9 ms per image as trained, 4.2-4.5 folded (the same-padding included), 3.3-3.6 with all three). The training and
 benchmark stages keep the backbone as trained, so their numbers stay reproducible.
 
 Downloads never happen silently offline: fetching ResNet-18 weights fails fast with
@@ -288,8 +288,9 @@ def _post_op(act: nn.Module) -> tuple[str, list[float]] | None:
 
 FUSED_ACTIVATION_MIN_BATCH = 4
 """Smallest batch that runs a convolution and its activation in one oneDNN kernel. ``examples/bench_inference.py``
-(EfficientNet-Lite0, 128 px, one thread, this 2-core Xeon): for one image the kernel is slower (two
-passes take 0.85-0.87x its time; not profiled), for two about as fast, from four on 1.03-1.4x faster."""
+(EfficientNet-Lite0, 128 px, one thread, this 2-core Xeon, two runs): for one image the kernel is slower
+(two passes take 0.75-0.83x its time; not profiled), for two about as fast (0.93-0.94x), from four on
+1.03-1.12x faster."""
 
 
 def _conv2d(
@@ -553,8 +554,9 @@ def block_for_inference(
     (B, 3, H, W): an input like the real ones (size, dtype, device, memory format); the sizes are measured
     on its first image, and the twin must reproduce ``backbone`` within ``rtol`` (relative to the largest
     output) on a seeded batch of one block plus one image shaped like it.
-    Measured (``examples/bench_env.py``, EfficientNet-Lite0 at 128 px, batch 32, this 2-core Xeon): 1.3-1.4x
-    faster on one thread, 1.2x on two (blocks of 5 images through the first 40-channel block group).
+    Measured (``examples/bench_env.py``, EfficientNet-Lite0 at 128 px, batch 32, this 2-core Xeon, two runs):
+    1.12-1.16x faster on one thread, 1.05-1.10x on two (blocks of 5 images through the first 40-channel
+    block group); it gained more (1.3-1.4x) while the same-padded layers still copied their inputs.
     """
     if backbone.training:
         raise ValueError("block_for_inference needs a backbone in eval mode")
