@@ -349,7 +349,7 @@ class _SamePaddedConv(nn.Module):
     A grouped (depthwise) convolution runs that as the far side's padding on both sides with a zero tap
     prepended to its kernel along that axis, which moves every window one step towards the far side:
     each output sums the same products as timm's ``F.pad`` then convolution, plus zeros (the same bits
-    in this oneDNN build). Its layers are memory-bound, so the extra tap costs less than the copy: 1.7-2.5x
+    in this oneDNN build). Its layers are memory-bound, so the extra tap costs less than the copy: 1.8-2.6x
     faster on EfficientNet-Lite0's depthwise stride-2 layers (``examples/bench_inference.py``). A dense
     kernel (the stem: 3 input channels, whose 3x3 kernel would do 16/9 of its products) and a dilated
     one write a zero-bordered buffer instead. ``post``: an activation applied in the convolution's kernel."""
