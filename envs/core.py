@@ -153,13 +153,14 @@ class RelocCore:
         generators = [self.generators[i] for i in idx]
         bounds = np.linspace(0, len(idx), min(self.inference_threads, len(idx)) + 1).round().astype(int)
         chunks = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
-        pool = self._inference_pool() if len(chunks) > 1 else None
-        futures, images = [], []
-        for j, c in enumerate(chunks):
+        pending, images = [], []
+        for c in chunks[:-1]:  # to the pool threads, each as soon as its views exist
             images.append(self._render(T[c], light[c]))
-            args = (images[-1], generators[c], T[c])
-            futures.append(pool.submit(self._infer_chunk, *args) if j < len(chunks) - 1 else self._infer_chunk(*args))
-        parts = [f.result() for f in futures[:-1]] + [futures[-1]]
+            pending.append(self._inference_pool().submit(self._infer_chunk, images[-1], generators[c], T[c]))
+        c = chunks[-1]  # in this thread
+        images.append(self._render(T[c], light[c]))
+        last = self._infer_chunk(images[-1], generators[c], T[c])
+        parts = [f.result() for f in pending] + [last]
         images = images[0] if len(images) == 1 else np.concatenate(images)
         if self.timings is not None:
             for j, phase in enumerate(("backbone", "scoring")):
