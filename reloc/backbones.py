@@ -18,15 +18,16 @@ classifies matplotlib's bundled photo ``grace_hopper.jpg`` as ImageNet class 652
 (tested). timm's PyTorch-padded ``efficientnet_lite0`` with the same weights does not (it says "bow tie").
 
 :func:`fuse_for_inference` returns a frozen backbone's inference twin: every BatchNorm folded into the
-convolution before it, timm's TensorFlow-"same" depthwise convolutions run without a padded copy of their
-input (an odd padding becomes a zero tap of the kernel) and, on a CPU, each ReLU / ReLU6 that follows a convolution
-applied inside that convolution's oneDNN kernel. :func:`block_for_inference` then runs the
+convolution before it, timm's TensorFlow-"same" depthwise convolutions run without a padded copy of
+their input (an odd padding becomes a zero tap of the kernel) and, on a CPU, each ReLU / ReLU6 that
+follows a convolution applied inside that convolution's oneDNN kernel. :func:`block_for_inference` then runs the
 high-resolution first layers of a large CPU batch in blocks of a few images, whose activations stay in
 the caches (each backbone lists its layers in ``sequential_layers()``). Both give the same function up to
 float rounding, checked on probe batches when they are built. ``PoseModel.fuse_backbone`` applies both
 (blocking on a CPU only); ``examples/bench_env.py`` times each step (EfficientNet-Lite0, 128 px, batch
-32, one thread, two runs: 7.2-7.9 ms per image as trained, 4.2-4.5 folded (the same-padding included), 3.3-3.6 with all three). The training and
-benchmark stages keep the backbone as trained, so their numbers stay reproducible.
+32, one thread, two runs: 7.2-7.9 ms per image as trained, 4.2-4.5 folded (the same-padding included),
+3.3-3.6 with all three). The training and benchmark stages keep the backbone as trained, so their
+numbers stay reproducible.
 
 Downloads never happen silently offline: fetching ResNet-18 weights fails fast with
 :class:`PretrainedWeightsUnavailable` (a socket timeout bounds the attempt, and ``CVAE_RELOC_OFFLINE=1``
@@ -346,10 +347,10 @@ class _SamePaddedConv(nn.Module):
 
     An even total pads both sides equally, which the convolution does itself. An odd total (every
     stride-2 layer of EfficientNet-Lite on even sizes) pads the far side by one more than the near side.
-    A grouped (depthwise) convolution runs that as the far side's padding on both sides with a zero tap
-    prepended to its kernel along that axis, which moves every window one step towards the far side:
-    each output sums the same products as timm's ``F.pad`` then convolution, plus zeros (the same bits
-    in this oneDNN build). Its layers are memory-bound, so the extra tap costs less than the copy: 1.8-2.6x
+    A grouped (depthwise) convolution runs that with the far side's padding on both sides and a zero tap
+    prepended to its kernel along that axis: the one extra zero on the near side falls under the zero
+    tap, so each output sums the same products as timm's ``F.pad`` then convolution, plus zeros (the
+    same bits in this oneDNN build). Its layers are memory-bound, so the extra tap costs less than the copy: 1.8-2.6x
     faster on EfficientNet-Lite0's depthwise stride-2 layers (``examples/bench_inference.py``). A dense
     kernel (the stem: 3 input channels, whose 3x3 kernel would do 16/9 of its products) and a dilated
     one write a zero-bordered buffer instead. ``post``: an activation applied in the convolution's kernel."""
