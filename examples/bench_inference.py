@@ -198,9 +198,16 @@ def _padded_copy_conv(module: backbones._SamePaddedConv, x: torch.Tensor) -> tor
 
 def same_padding(backbone: torch.nn.Module, x: torch.Tensor, repeats: int) -> dict:
     """ms per call of each same-padded convolution on the input it gets from ``backbone(x)``."""
-    inputs: list[tuple[str, torch.nn.Module, torch.Tensor]] = []
+    first: dict[str, tuple[torch.nn.Module, torch.Tensor]] = {}
+
+    def record(name: str):
+        def hook(module, args) -> None:  # returns None: the input is left as it is
+            first.setdefault(name, (module, args[0]))  # a blocked layer runs once per block: its first block
+
+        return hook
+
     handles = [
-        m.register_forward_pre_hook(lambda m, a, name=name: inputs.append((name, m, a[0])) and None)
+        m.register_forward_pre_hook(record(name))
         for name, m in backbone.named_modules()
         if isinstance(m, backbones._SamePaddedConv)
     ]
@@ -209,11 +216,8 @@ def same_padding(backbone: torch.nn.Module, x: torch.Tensor, repeats: int) -> di
     finally:
         for h in handles:
             h.remove()
-    seen, out = set(), {}
-    for name, m, xi in inputs:  # a blocked layer runs once per block: time its first block
-        if name in seen:
-            continue
-        seen.add(name)
+    out = {}
+    for m, xi in first.values():
         c = m.conv
         key = f"{tuple(xi.shape)} k{c.weight.shape[-1]} s{c.stride[0]} groups {c.groups}"
         t = _rounds(

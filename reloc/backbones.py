@@ -358,6 +358,10 @@ class _SamePaddedConv(nn.Module):
     def __init__(self, conv: nn.Conv2d, post: tuple[str, list[float]] | None = None) -> None:
         super().__init__()
         self.conv, self.post = conv, post
+        # the kernel with a zero tap before both axes, made once (the twin's weights are final when it
+        # is built); not saved in a state dict, moved with the module
+        tapped = F.pad(conv.weight.detach(), (1, 0, 1, 0)) if conv.groups > 1 else None
+        self.register_buffer("tapped_weight", tapped, persistent=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         c = self.conv
@@ -365,8 +369,8 @@ class _SamePaddedConv(nn.Module):
         (kh, kw), (sh, sw), (dh, dw) = c.weight.shape[-2:], c.stride, c.dilation
         ph, pw = _same_padding(ih, kh, sh, dh), _same_padding(iw, kw, sw, dw)
         tap_h, tap_w = ph % 2, pw % 2
-        if not (tap_h or tap_w) or (c.groups > 1 and dh == dw == 1):
-            weight = F.pad(c.weight, (tap_w, 0, tap_h, 0)) if tap_h or tap_w else None
+        if not (tap_h or tap_w) or (self.tapped_weight is not None and dh == dw == 1):
+            weight = self.tapped_weight[..., 1 - tap_h :, 1 - tap_w :] if tap_h or tap_w else None
             return _conv2d(x, c, ((ph + 1) // 2, (pw + 1) // 2), self.post, weight)
         top, left = ph // 2, pw // 2
         fmt = torch.channels_last if x.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
