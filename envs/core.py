@@ -27,6 +27,7 @@ import logging
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -48,6 +49,17 @@ __all__ = ["RelocCore", "PHASES"]
 PHASES = ("render", "backbone", "scoring")
 """The parts of a step that :attr:`RelocCore.timings` accumulates (seconds) when it is not None; the rest
 of a step's wall time (actions, motion, pose errors, distances, Python) is whatever they leave."""
+
+
+class _Chunk(NamedTuple):
+    """What :meth:`RelocCore._infer_chunk` returns for k cameras."""
+
+    score: np.ndarray  # (k,) float64
+    samples: torch.Tensor  # (k, N, 4, 4)
+    log_lik: torch.Tensor  # (k, N)
+    obs: dict[str, np.ndarray]  # observation entries of envs.observation.summarize
+    info: dict[str, np.ndarray]  # info entries of envs.observation.summarize
+    seconds: dict[str, float]  # "backbone", "scoring"
 
 
 class RelocCore:
@@ -163,11 +175,12 @@ class RelocCore:
         parts = [f.result() for f in pending] + [last]
         images = images[0] if len(images) == 1 else np.concatenate(images)
         if self.timings is not None:
-            for j, phase in enumerate(("backbone", "scoring")):
-                self.timings[phase] = self.timings.get(phase, 0.0) + sum(p[-1][j] for p in parts) / len(parts)
-        score = np.concatenate([p[0] for p in parts])
-        samples, log_lik = (torch.cat([p[j] for p in parts]) for j in (1, 2))
-        obs, info = ({key: np.concatenate([p[j][key] for p in parts]) for key in parts[0][j]} for j in (3, 4))
+            for phase in ("backbone", "scoring"):
+                self.timings[phase] = self.timings.get(phase, 0.0) + sum(p.seconds[phase] for p in parts) / len(parts)
+        score = np.concatenate([p.score for p in parts])
+        samples, log_lik = torch.cat([p.samples for p in parts]), torch.cat([p.log_lik for p in parts])
+        obs = {key: np.concatenate([p.obs[key] for p in parts]) for key in parts[0].obs}
+        info = {key: np.concatenate([p.info[key] for p in parts]) for key in parts[0].info}
         cfg = self.cfg
         uncertainty = uncertainty_from_score(score)
         d_m, d_deg = distance_to_trajectory(T, self.mapped_reference)
@@ -220,10 +233,8 @@ class RelocCore:
         return self._pool
 
     @torch.no_grad()
-    def _infer_chunk(self, images: np.ndarray, generators: list[torch.Generator], world_from_cam: np.ndarray):
-        """Backbone, scoring and summary of one chunk of k images (k, H, W, 3) with true poses (k, 4, 4).
-        -> (score (k,) float64, samples (k, N, 4, 4), log-lik (k, N), observation entries, info entries
-        (:func:`envs.observation.summarize`), (backbone seconds, scoring seconds))."""
+    def _infer_chunk(self, images: np.ndarray, generators: list[torch.Generator], world_from_cam: np.ndarray) -> _Chunk:
+        """Backbone, scoring and summary of one chunk of k images (k, H, W, 3) with true poses (k, 4, 4)."""
         cuda = self.setup.device.type == "cuda" and self.timings is not None
         t0 = time.perf_counter()
         feats = self.model.features(images)
@@ -237,7 +248,14 @@ class RelocCore:
             torch.cuda.synchronize(self.setup.device)
         t2 = time.perf_counter()
         obs, info = summarize(samples, world_from_cam, self.t_lo, self.t_hi, self._spread_high)
-        return score.to("cpu", torch.float64).numpy(), samples, log_lik, obs, info, (t1 - t0, t2 - t1)
+        return _Chunk(
+            score.to("cpu", torch.float64).numpy(),
+            samples,
+            log_lik,
+            obs,
+            info,
+            {"backbone": t1 - t0, "scoring": t2 - t1},
+        )
 
     def _remember(self, idx, images, samples, log_lik, info) -> None:
         self._last_images[idx] = images
