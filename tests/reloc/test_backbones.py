@@ -126,6 +126,29 @@ def _probe(b=2, h=64, w=64, seed=0, channels_last=True):
     return x.contiguous(memory_format=torch.channels_last) if channels_last else x
 
 
+def test_normalisation_of_channels_last_images_gives_the_bits_of_the_per_channel_formula():
+    """The row-tiled path for channels-last inputs (uint8 images permuted) computes (x - mean) / std with the
+    same two element-wise operations: equal bits, the same layout, the same gradient."""
+    from reloc.backbones import _IMAGENET_MEAN, _IMAGENET_STD, _Normalize
+
+    norm = _Normalize()
+    mean, std = torch.tensor(_IMAGENET_MEAN).view(1, 3, 1, 1), torch.tensor(_IMAGENET_STD).view(1, 3, 1, 1)
+    g = torch.Generator().manual_seed(3)
+    images = torch.randint(0, 256, (5, 7, 9, 3), dtype=torch.uint8, generator=g)
+    as_prepared = images.permute(0, 3, 1, 2).float() / 255.0  # reloc.posemodel.prepare_images
+    cases = [as_prepared, as_prepared[1:3], _probe(2, 1, 6, seed=8), _probe(3, 5, 4, seed=9, channels_last=False)]
+    for x in cases:
+        out = norm(x)
+        assert torch.equal(out, (x - mean) / std)
+        assert out.stride() == ((x - mean) / std).stride()
+    assert not torch.equal(norm(as_prepared), (as_prepared - mean.flip(1)) / std)  # the channels are not mixed up
+    x = as_prepared.clone().requires_grad_(True)
+    norm(x).square().sum().backward()
+    ref = as_prepared.clone().requires_grad_(True)
+    ((ref - mean) / std).square().sum().backward()
+    assert torch.equal(x.grad, ref.grad)
+
+
 @pytest.mark.parametrize("name,pretrained", [("small_cnn", False), ("resnet18", False), ("efficientnet_lite0", True)])
 def test_fused_backbone_gives_the_same_features_without_batchnorm(name, pretrained):
     from reloc.backbones import FUSE_RTOL, fuse_for_inference
