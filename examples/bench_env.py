@@ -9,7 +9,10 @@ process's intra-op threads and with ``inference_threads`` = one per core (chunks
 parallel threads, one intra-op thread each), with random actions; at the largest size also the
 single and the batched env with the backbone as trained (``fuse_backbone=False``) and, unless
 ``--no-pyrender``, with pyrender's PBR renderer; the share of a step spent in render / backbone /
-scoring / the rest (measured inside the steps, :attr:`envs.core.RelocCore.timings`); and the
+scoring / the rest (measured inside the steps, :attr:`envs.core.RelocCore.timings`); the CPU time
+per env-step of all the processes that step (this one and the async workers: user + system time, every
+thread included) and the cores that kept busy (CPU time / wall time), which split each ratio of
+env-steps/s into less CPU time per env-step times more cores kept busy; and the
 achieved GFLOP/s of the backbone and of the CVAE scoring (FLOPs counted by
 ``torch.utils.flop_counter``) against this machine's fp32 matmul peak measured in the same run (best
 of 2048^3 and 1024^3 GEMMs on the same threads), and the backbone's ms per image at batch 32 and 1 as
@@ -56,16 +59,38 @@ def matmul_peak_gflops(threads: int, repeats: int = 5) -> float:
     return best
 
 
-def _run(step, reset, k: int, seconds: float, min_steps: int) -> tuple[float, int]:
-    """Step for ~``seconds`` (at least ``min_steps`` calls) after 2 warm-up calls. -> (env-steps/s, calls)."""
+def _cpu_seconds(pids: tuple[int, ...] = ()) -> float | None:
+    """CPU seconds (user + system) used so far by this process (all its threads, llvmpipe's included) and
+    by the processes ``pids`` (from ``/proc``; None where it cannot be read)."""
+    total = time.process_time()
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()  # after "pid (comm)": fields 3, 4, ...
+        except OSError:
+            return None
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime
+    return total
+
+
+def _run(step, reset, k: int, seconds: float, min_steps: int, pids: tuple[int, ...] = ()) -> tuple[float, int, dict]:
+    """Step for ~``seconds`` (at least ``min_steps`` calls) after 2 warm-up calls.
+
+    -> (env-steps/s, calls, CPU use): the CPU milliseconds per env-step of this process and the worker
+    processes ``pids`` together, and how many cores that kept busy on average (CPU time / wall time).
+    """
     reset()
     step()
     step()
-    calls, t0 = 0, time.perf_counter()
+    calls, t0, cpu0 = 0, time.perf_counter(), _cpu_seconds(pids)
     while calls < min_steps or time.perf_counter() - t0 < seconds:
         step()
         calls += 1
-    return calls * k / (time.perf_counter() - t0), calls
+    wall, cpu1 = time.perf_counter() - t0, _cpu_seconds(pids)
+    cpu = {}
+    if cpu0 is not None and cpu1 is not None:
+        cpu = {"cpu_ms_per_env_step": 1000 * (cpu1 - cpu0) / (calls * k), "cores_busy": (cpu1 - cpu0) / wall}
+    return calls * k / wall, calls, cpu
 
 
 def bench_single(size: int, seconds: float, backend: str = "lean", fuse: bool = True) -> dict:
@@ -84,9 +109,9 @@ def bench_single(size: int, seconds: float, backend: str = "lean", fuse: bool = 
     env.step(0)
     core.timings = {}
     t0 = time.perf_counter()
-    rate, calls = _run(step, lambda: None, 1, seconds, 10)
+    rate, calls, cpu = _run(step, lambda: None, 1, seconds, 10)
     wall = time.perf_counter() - t0
-    out = {"mode": "single", "K": 1, "env_steps_per_s": rate, "backend": backend, "fused": fuse}
+    out = {"mode": "single", "K": 1, "env_steps_per_s": rate, "backend": backend, "fused": fuse, **cpu}
     out.update(_shares(core.timings, wall))
     env.close()
     return out
@@ -95,9 +120,9 @@ def bench_single(size: int, seconds: float, backend: str = "lean", fuse: bool = 
 def bench_sync(size: int, k: int, seconds: float) -> dict:
     vec = gym.make_vec("CVAEReloc-v0", num_envs=k, vectorization_mode="sync", image_size=size, n_samples=N, m_samples=M)
     vec.reset(seed=0)
-    rate, _ = _run(lambda: vec.step(vec.action_space.sample()), lambda: None, k, seconds, 3)
+    rate, _, cpu = _run(lambda: vec.step(vec.action_space.sample()), lambda: None, k, seconds, 3)
     vec.close()
-    return {"mode": "sync", "K": k, "env_steps_per_s": rate}
+    return {"mode": "sync", "K": k, "env_steps_per_s": rate, **cpu}
 
 
 def bench_async(size: int, workers: int, seconds: float) -> dict:
@@ -111,10 +136,11 @@ def bench_async(size: int, workers: int, seconds: float) -> dict:
         m_samples=M,
     )
     vec.reset(seed=0)
-    rate, _ = _run(lambda: vec.step(vec.action_space.sample()), lambda: None, workers, seconds, 10)
+    pids = tuple(p.pid for p in vec.processes)
+    rate, _, cpu = _run(lambda: vec.step(vec.action_space.sample()), lambda: None, workers, seconds, 10, pids)
     threads = vec.get_attr("torch_threads")
     vec.close()
-    return {"mode": "async", "K": workers, "env_steps_per_s": rate, "worker_threads": list(threads)}
+    return {"mode": "async", "K": workers, "env_steps_per_s": rate, "worker_threads": list(threads), **cpu}
 
 
 def bench_batched(
@@ -137,9 +163,9 @@ def bench_batched(
     vec.step(vec.action_space.sample())
     core.timings = {}
     t0 = time.perf_counter()
-    rate, calls = _run(lambda: vec.step(vec.action_space.sample()), lambda: None, k, seconds, 3)
+    rate, calls, cpu = _run(lambda: vec.step(vec.action_space.sample()), lambda: None, k, seconds, 3)
     wall = time.perf_counter() - t0
-    out = {"mode": "batched", "K": k, "env_steps_per_s": rate, "backend": backend, "fused": fuse}
+    out = {"mode": "batched", "K": k, "env_steps_per_s": rate, "backend": backend, "fused": fuse, **cpu}
     out["inference_threads"] = inference_threads or 1
     out.update(_shares(core.timings, wall))
     out["ms_per_env_step"] = {p: 1000 * core.timings.get(p, 0.0) / (calls + 2) / k for p in PHASES}
@@ -255,28 +281,37 @@ def markdown(rows: list[dict], eff: dict, threads: int) -> str:
         f"CVAEReloc-v0, N = M = {N}, {threads} intra-op thread(s) in the main process, {os.cpu_count()} cores; "
         "env-steps/s: median of the interleaved rounds (range)",
         "",
-        "| size | mode | K | inference threads | backbone | renderer | env-steps/s | render | backbone | scoring | rest |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| size | mode | K | inference threads | backbone | renderer | env-steps/s | CPU ms / env-step | cores busy "
+        "| render | backbone | scoring | rest |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         sh = r.get("share")
         parts = " | ".join(f"{100 * sh[p]:.0f} %" for p in (*PHASES, "rest")) if sh else " | | | "
         backend, fused = r.get("backend", "lean"), "fused" if r.get("fused", True) else "as trained"
+        cpu = f"{r['cpu_ms_per_env_step']:.1f} | {r['cores_busy']:.2f}" if "cores_busy" in r else " | "
         lines.append(
             f"| {r['size']} | {r['mode']} | {r['K']} | {r.get('inference_threads', '')} | {fused} | {backend} | "
-            f"{r['env_steps_per_s']:.1f}{_range(r)} | {parts} |"
+            f"{r['env_steps_per_s']:.1f}{_range(r)} | {cpu} | {parts} |"
         )
     for size in sorted({r["size"] for r in rows}):
         # the default configuration of each mode: lean renderer, fused backbone
         default = [r for r in rows if r["size"] == size and r.get("backend") in (None, "lean") and r.get("fused", True)]
         single = next(r["env_steps_per_s"] for r in default if r["mode"] == "single")
-        async2 = next(r["env_steps_per_s"] for r in default if r["mode"] == "async")
+        async_row = next(r for r in default if r["mode"] == "async")
+        async2 = async_row["env_steps_per_s"]
         for r in default:
             if r["mode"] == "batched" and r["K"] == 32:
                 b32 = r["env_steps_per_s"]
+                split = ""
+                if "cores_busy" in r and "cores_busy" in async_row:  # rate = cores busy / CPU time per env-step
+                    split = (
+                        f" = {async_row['cpu_ms_per_env_step'] / r['cpu_ms_per_env_step']:.2f}x less CPU time per "
+                        f"env-step x {r['cores_busy'] / async_row['cores_busy']:.2f}x the cores kept busy"
+                    )
                 lines.append(
                     f"\n{size}², batched K=32 with {r['inference_threads']} inference thread(s): / single = "
-                    f"{b32 / single:.2f}x (target >= 3), / async 2 workers = {b32 / async2:.2f}x (target >= 2), "
+                    f"{b32 / single:.2f}x (target >= 3), / async 2 workers = {b32 / async2:.2f}x (target >= 2){split}, "
                     f"{b32:.1f} env-steps/s (target >= 100 at 128²)"
                 )
     lines.append(
