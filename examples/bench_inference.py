@@ -16,7 +16,10 @@ On one intra-op thread, with the bundled model as the env runs it (``fuse_backbo
 * each TensorFlow-"same" convolution of the backbone (its stride-2 layers) on the input it gets in a
   batch-32 step, as the twin runs it (depthwise: a zero tap, no copy; the stem: a zero-bordered buffer)
   against the same kernel on an ``F.pad`` copy of the input (timm's way), and whether the two give
-  the same bits.
+  the same bits;
+* the ImageNet normalisation of a block of images as the env's blocked backbone gets it (channels-last, the
+  layout of permuted uint8 images) in :class:`reloc.backbones._Normalize` (rows of W pixels x 3
+  channels) against ``(x - mean) / std`` broadcast per channel, and whether the two give the same bits.
 
 Every measurement runs ``--repeats`` times in interleaved rounds; the median is reported.
 """
@@ -180,6 +183,7 @@ def main(repeats: int = 7, out: str | None = None) -> dict:
         backbones.FUSED_ACTIVATION_MIN_BATCH = threshold
     result["activation_kernel_ms_per_image"] = kernel
     result["same_padding_ms"] = same_padding(model.backbone, x, repeats)
+    result["normalisation_ms"] = normalisation(model.backbone, x, repeats)
     env.close()
     result["markdown"] = markdown(result)
     if out:
@@ -234,6 +238,36 @@ def same_padding(backbone: torch.nn.Module, x: torch.Tensor, repeats: int) -> di
     return out
 
 
+def normalisation(backbone: torch.nn.Module, x: torch.Tensor, repeats: int) -> dict:
+    """ms per call of the backbone's normalisation on the input it gets from ``backbone(x)`` (a blocked
+    backbone's first block) against the per-channel broadcast formula."""
+    norm = next(m for m in backbone.modules() if isinstance(m, backbones._Normalize))
+    first: list[torch.Tensor] = []
+
+    def hook(module, args) -> None:  # returns None: the input is left as it is
+        if not first:  # a blocked backbone normalises once per block: its first block
+            first.append(args[0])
+
+    handle = norm.register_forward_pre_hook(hook)
+    try:
+        backbone(x)
+    finally:
+        handle.remove()
+    xi = first[0]
+
+    def broadcast():
+        return (xi - norm.mean) / norm.std
+
+    t = _rounds({"rows": lambda: norm(xi), "per-channel broadcast": broadcast}, repeats, per_call=1 / 1000, calls=5)
+    return {
+        "input": list(xi.shape),
+        "channels_last": xi.is_contiguous(memory_format=torch.channels_last),
+        **t,
+        "broadcast / rows": t["per-channel broadcast"] / t["rows"],
+        "same bits": bool(torch.equal(norm(xi), broadcast())),
+    }
+
+
 def markdown(r: dict) -> str:
     g = r["gemm"]
     a, c = r["ms_per_image_alone"], r["ms_per_image_wall_chunks"]
@@ -266,6 +300,12 @@ def markdown(r: dict) -> str:
         lines.append(
             f"| {key} | {t['twin']:.3f} | {t['F.pad copy']:.3f} | {t['copy / twin']:.2f}x | {t['same bits']} |"
         )
+    n = r["normalisation_ms"]
+    lines.append(
+        f"\nNormalisation of {tuple(n['input'])} (channels-last: {n['channels_last']}): rows {n['rows']:.3f} ms, "
+        f"per-channel broadcast {n['per-channel broadcast']:.3f} ms ({n['broadcast / rows']:.2f}x), "
+        f"same bits: {n['same bits']}"
+    )
     return "\n".join(lines)
 
 

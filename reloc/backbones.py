@@ -81,8 +81,9 @@ class _Normalize(nn.Module):
 
     A channels-last input (the layout of uint8 (B, H, W, 3) images permuted, as ``prepare_images``
     gives them) is viewed as rows of W pixels times 3 channels and normalised against the mean and std
-    repeated W times, so the innermost loop runs over 3 W values instead of 3 (2.5x faster for a batch of
-    16 at 128 px on one thread). Both are the same two element-wise operations, so the bits are the same.
+    repeated W times, so the innermost loop runs over 3 W values instead of 3 (timed against it for a block of 5
+    images at 128 px on one thread, ``examples/bench_inference.py``). Both are the same two element-wise
+    operations, so the bits are the same.
     """
 
     def __init__(self) -> None:
