@@ -25,8 +25,8 @@ high-resolution first layers of a large CPU batch in blocks of a few images, who
 the caches (each backbone lists its layers in ``sequential_layers()``). Both give the same function up to
 float rounding, checked on probe batches when they are built. ``PoseModel.fuse_backbone`` applies both
 (blocking on a CPU only); ``examples/bench_env.py`` times each step (EfficientNet-Lite0, 128 px, batch
-32, one thread, two runs: 7.2-7.9 ms per image as trained, 4.2-4.5 folded (the same-padding included),
-3.3-3.6 with all three). The training and benchmark stages keep the backbone as trained, so their
+32, one thread, two runs: 7.1-7.2 ms per image as trained, 4.2-4.3 folded (the same-padding included),
+3.2-3.4 with all three). The training and benchmark stages keep the backbone as trained, so their
 numbers stay reproducible.
 
 Downloads never happen silently offline: fetching ResNet-18 weights fails fast with
@@ -81,9 +81,9 @@ class _Normalize(nn.Module):
 
     A channels-last input (the layout of uint8 (B, H, W, 3) images permuted, as ``prepare_images``
     gives them) is viewed as rows of W pixels times 3 channels and normalised against the mean and std
-    repeated W times, so the innermost loop runs over 3 W values instead of 3 (timed against it for a block of 5
-    images at 128 px on one thread, ``examples/bench_inference.py``). Both are the same two element-wise
-    operations, so the bits are the same.
+    repeated W times, so the innermost loop runs over 3 W values instead of 3: 1.8-2.3x faster for a block
+    of 5 images at 128 px on one thread (``examples/bench_inference.py``, two runs). Both are the same two
+    element-wise operations, so the bits are the same.
     """
 
     def __init__(self) -> None:
@@ -579,7 +579,7 @@ def block_for_inference(
     on its first image, and the twin must reproduce ``backbone`` within ``rtol`` (relative to the largest
     output) on a seeded batch of one block plus one image shaped like it.
     Measured (``examples/bench_env.py``, EfficientNet-Lite0 at 128 px, batch 32, this 2-core Xeon, two runs):
-    1.12-1.16x faster on one thread, 1.05-1.10x on two (blocks of 5 images through the first 40-channel
+    1.16-1.18x faster on one thread, 1.05-1.08x on two (blocks of 5 images through the first 40-channel
     block group); it gained more (1.3-1.4x) while the same-padded layers still copied their inputs.
     """
     if backbone.training:
