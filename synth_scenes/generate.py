@@ -403,12 +403,21 @@ def _sigterm_as_interrupt() -> Iterator[None]:
         yield
         return
 
+    received: list[int] = []
+
     def handler(signum: int, frame: Any) -> None:
+        received.append(signum)
         raise Terminated(f"terminated by signal {signum}")
 
     old = signal.signal(signal.SIGTERM, handler)
     try:
         yield
+    except Terminated:
+        raise
+    except Exception as exc:
+        if received:  # the handler's exception was replaced on its way out (ctypes wraps it in ArgumentError)
+            raise Terminated(f"terminated by signal {received[0]}") from exc
+        raise
     finally:
         signal.signal(signal.SIGTERM, old)
 

@@ -1,5 +1,6 @@
 """synth_scenes/generate.py: writing, skipping, atomicity, workers."""
 
+import ctypes
 import json
 import logging
 import math
@@ -176,6 +177,32 @@ def test_cli_sigterm_exits_143_and_resumes(gl_ok, tmp_path, tree_bytes):
     ref = tmp_path / "ref"
     assert cli_main([*argv[:-1], str(ref), "--quiet"]) == 0
     assert tree_bytes(out) == tree_bytes(ref)
+
+
+class _SigtermDuringArgumentConversion:
+    """A ctypes argument type whose conversion receives SIGTERM: the handler's exception comes out of a
+    C call, which ctypes replaces by ``ArgumentError`` (as it did once in ``eglMakeCurrent``)."""
+
+    @classmethod
+    def from_param(cls, obj):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)  # the handler raises here
+        return obj
+
+
+def test_sigterm_inside_a_ctypes_call_is_still_terminated():
+    if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        pytest.skip("SIGTERM has a handler here: the signal would not become Terminated")
+    libc_abs = ctypes.CDLL(None).abs
+    libc_abs.argtypes = [_SigtermDuringArgumentConversion]
+    with pytest.raises(gen.Terminated, match="signal 15") as info:
+        with gen._sigterm_as_interrupt():
+            libc_abs(-3)
+    assert isinstance(info.value.__cause__, ctypes.ArgumentError)  # what the C call raised
+    with pytest.raises(ctypes.ArgumentError):  # without a signal an error stays what it is
+        with gen._sigterm_as_interrupt():
+            raise ctypes.ArgumentError("argument 1: no signal")
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
 
 
 def test_stale_temp_dirs_of_dead_processes_are_cleaned(gl_ok, tmp_path):
