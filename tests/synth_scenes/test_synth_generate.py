@@ -191,18 +191,20 @@ class _SigtermDuringArgumentConversion:
 
 
 def test_sigterm_inside_a_ctypes_call_is_still_terminated():
-    if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
-        pytest.skip("SIGTERM has a handler here: the signal would not become Terminated")
     libc_abs = ctypes.CDLL(None).abs
     libc_abs.argtypes = [_SigtermDuringArgumentConversion]
-    with pytest.raises(gen.Terminated, match="signal 15") as info:
-        with gen._sigterm_as_interrupt():
-            libc_abs(-3)
-    assert isinstance(info.value.__cause__, ctypes.ArgumentError)  # what the C call raised
-    with pytest.raises(ctypes.ArgumentError):  # without a signal an error stays what it is
-        with gen._sigterm_as_interrupt():
-            raise ctypes.ArgumentError("argument 1: no signal")
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    before = signal.signal(signal.SIGTERM, signal.SIG_DFL)  # an earlier import may have set a handler
+    try:
+        with pytest.raises(gen.Terminated, match="signal 15") as info:
+            with gen._sigterm_as_interrupt():
+                libc_abs(-3)
+        assert isinstance(info.value.__cause__, ctypes.ArgumentError)  # what the C call raised
+        with pytest.raises(ctypes.ArgumentError):  # without a signal an error stays what it is
+            with gen._sigterm_as_interrupt():
+                raise ctypes.ArgumentError("argument 1: no signal")
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    finally:
+        signal.signal(signal.SIGTERM, before)
 
 
 def test_stale_temp_dirs_of_dead_processes_are_cleaned(gl_ok, tmp_path):
