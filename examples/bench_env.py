@@ -93,9 +93,15 @@ def _run(step, reset, k: int, seconds: float, min_steps: int, pids: tuple[int, .
     return calls * k / wall, calls, cpu
 
 
-def bench_single(size: int, seconds: float, backend: str = "lean", fuse: bool = True) -> dict:
+def bench_single(size: int, seconds: float, backend: str = "lean", fuse: bool = True, device: str = "cpu") -> dict:
     env = gym.make(
-        "CVAEReloc-v0", image_size=size, n_samples=N, m_samples=M, render_backend=backend, fuse_backbone=fuse
+        "CVAEReloc-v0",
+        image_size=size,
+        n_samples=N,
+        m_samples=M,
+        render_backend=backend,
+        fuse_backbone=fuse,
+        device=device,
     )
     rng = np.random.default_rng(0)
     core = env.unwrapped.core
@@ -144,7 +150,13 @@ def bench_async(size: int, workers: int, seconds: float) -> dict:
 
 
 def bench_batched(
-    size: int, k: int, seconds: float, backend: str = "lean", fuse: bool = True, inference_threads: int | None = None
+    size: int,
+    k: int,
+    seconds: float,
+    backend: str = "lean",
+    fuse: bool = True,
+    inference_threads: int | None = None,
+    device: str = "cpu",
 ) -> dict:
     threads = torch.get_num_threads()
     vec = gym.make_vec(
@@ -157,6 +169,7 @@ def bench_batched(
         render_backend=backend,
         fuse_backbone=fuse,
         inference_threads=inference_threads,
+        device=device,
     )
     core = vec.unwrapped.core
     vec.reset(seed=0)

@@ -53,6 +53,7 @@ __all__ = [
     "make_context_current",
     "release_context",
     "context_lock",
+    "gl_strings",
 ]
 
 logger = logging.getLogger(__name__)
@@ -300,3 +301,19 @@ def release_context() -> None:
         EGL.eglMakeCurrent(display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE, EGL.EGL_NO_CONTEXT)
     else:
         platform.make_uncurrent()
+
+
+def gl_strings() -> dict[str, str]:
+    """``vendor``, ``renderer`` and ``version`` strings of the process-wide GL context (created on first
+    use): which device draws, e.g. ``llvmpipe`` for Mesa's CPU rasteriser or the card's name with NVIDIA's
+    EGL. Reading them changes no GL state. Raises :class:`RenderingUnavailable`."""
+    with context_lock:
+        with _lock:
+            offscreen = _shared_context_locked(16, 16)
+        offscreen._platform.make_current()
+        from OpenGL import GL  # noqa: PLC0415 - deferred: PYOPENGL_PLATFORM must be set first
+
+        return {
+            name: GL.glGetString(getattr(GL, f"GL_{name.upper()}")).decode("ascii", "replace")
+            for name in ("vendor", "renderer", "version")
+        }

@@ -70,6 +70,17 @@ def test_make_context_current_reports_other_users(gl_ok):
     assert gl.make_context_current(me) is False
 
 
+def test_gl_strings_name_the_drawing_device_and_leave_the_users_state_alone(gl_ok):
+    me = object()
+    gl.make_context_current(me)
+    strings = gl.gl_strings()
+    assert set(strings) == {"vendor", "renderer", "version"} and all(strings.values())
+    if gl.gl_platform() == "egl" and "llvmpipe" in strings["renderer"]:
+        assert "Mesa" in strings["version"]  # Mesa's CPU rasteriser, as on this project's CI
+    assert gl.make_context_current(me) is False  # reading the strings is not drawing
+    assert gl.gl_strings() == strings
+
+
 @pytest.mark.parametrize("backend", ["lean", "pyrender"])
 def test_forked_child_gets_rendering_unavailable(gl_ok, backend):
     """A child forked after the context exists gets a clear error instead of a hang."""
