@@ -93,16 +93,20 @@ def _run(step, reset, k: int, seconds: float, min_steps: int, pids: tuple[int, .
     return calls * k / wall, calls, cpu
 
 
+def _env_kwargs(size: int, backend: str, fuse: bool, device: str) -> dict:
+    """The env keyword arguments of the single and the batched rows."""
+    return {
+        "image_size": size,
+        "n_samples": N,
+        "m_samples": M,
+        "render_backend": backend,
+        "fuse_backbone": fuse,
+        "device": device,
+    }
+
+
 def bench_single(size: int, seconds: float, backend: str = "lean", fuse: bool = True, device: str = "cpu") -> dict:
-    env = gym.make(
-        "CVAEReloc-v0",
-        image_size=size,
-        n_samples=N,
-        m_samples=M,
-        render_backend=backend,
-        fuse_backbone=fuse,
-        device=device,
-    )
+    env = gym.make("CVAEReloc-v0", **_env_kwargs(size, backend, fuse, device))
     rng = np.random.default_rng(0)
     core = env.unwrapped.core
 
@@ -163,13 +167,8 @@ def bench_batched(
         "CVAEReloc-v0",
         num_envs=k,
         vectorization_mode="vector_entry_point",
-        image_size=size,
-        n_samples=N,
-        m_samples=M,
-        render_backend=backend,
-        fuse_backbone=fuse,
         inference_threads=inference_threads,
-        device=device,
+        **_env_kwargs(size, backend, fuse, device),
     )
     core = vec.unwrapped.core
     vec.reset(seed=0)
