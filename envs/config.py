@@ -85,6 +85,7 @@ class EnvConfig:
     device: str = "cpu"
     torch_threads: int | None = None
     inference_threads: int | None = None
+    inference_processes: int | None = None
     fuse_backbone: bool = True
     render_backend: str = "lean"
 
@@ -139,6 +140,18 @@ class EnvConfig:
                 raise ValueError(
                     f"inference_threads={self.inference_threads} runs one torch intra-op thread per inference "
                     f"thread; torch_threads={self.torch_threads} would oversubscribe the cores (leave it unset or 1)"
+                )
+        if self.inference_processes is not None:
+            s(self, "inference_processes", _int_in("inference_processes", self.inference_processes, 1, 256))
+            if self.inference_processes > 1 and (self.inference_threads or 1) > 1:
+                raise ValueError(
+                    f"inference_processes={self.inference_processes} and inference_threads={self.inference_threads} "
+                    "both split the batch into chunks: choose one"
+                )
+            if self.inference_processes > 1 and self.torch_threads not in (None, 1):
+                raise ValueError(
+                    f"inference_processes={self.inference_processes} runs one torch intra-op thread per process; "
+                    f"torch_threads={self.torch_threads} would oversubscribe the cores (leave it unset or 1)"
                 )
         _flag("fuse_backbone", self.fuse_backbone)
         if self.render_backend not in RENDER_BACKENDS:

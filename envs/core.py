@@ -17,12 +17,22 @@ one batch on the process's intra-op threads. A camera's draws come from its own 
 do not depend on the others rendered with them, so a chunked step equals an unchunked one up to the
 rounding of the batch size.
 
+With ``inference_processes = P > 1`` (CPU only) the first P - 1 chunks go to spawned worker processes
+(:mod:`envs.workers`) instead, each with its own model, scene and renderer and one intra-op thread, so
+that rendering, too, runs in parallel and no chunk waits for Python's interpreter lock. The calling
+process keeps every camera's state: a request carries the chunk's poses, light scales and the exact
+states of its cameras' generators, and the answer carries the views, the results and the advanced
+generator states, so a step equals the threaded step with the same chunks bit for bit. The workers start
+at the first step with more than one camera (a few seconds: they import torch and load the checkpoint)
+and check that they loaded the same weights.
+
 State per camera: centre (3,), yaw / pitch / roll (rad), light scale, the previous uncertainty
 (for the rewards) and the last frame (for ``render()``).
 """
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import time
 from collections.abc import Sequence
@@ -41,6 +51,7 @@ from .rendering import compose_frame
 from .rewards import RewardParams, StepOutcome, get_reward
 from .setup import configure_threads, load_setup
 from .starts import Start, StartSpec, draw_start
+from .workers import ProcessWorkers
 
 logger = logging.getLogger(__name__)
 
@@ -52,14 +63,54 @@ of a step's wall time (actions, motion, pose errors, distances, Python) is whate
 
 
 class _Chunk(NamedTuple):
-    """What :meth:`RelocCore._infer_chunk` returns for k cameras."""
+    """What :meth:`RelocCore.infer_views` returns for k cameras."""
 
+    images: np.ndarray  # (k, H, W, 3) uint8
     score: np.ndarray  # (k,) float64
     samples: torch.Tensor  # (k, N, 4, 4)
     log_lik: torch.Tensor  # (k, N)
     obs: dict[str, np.ndarray]  # observation entries of envs.observation.summarize
     info: dict[str, np.ndarray]  # info entries of envs.observation.summarize
-    seconds: dict[str, float]  # "backbone", "scoring"
+    seconds: dict[str, float]  # "render", "backbone", "scoring"
+
+
+def model_digest(model: torch.nn.Module) -> str:
+    """A digest of a model's parameters and buffers (names, dtypes, shapes and bytes)."""
+    h = hashlib.blake2b(digest_size=16)
+    for name, t in model.state_dict().items():
+        t = t.detach().to("cpu").contiguous()
+        h.update(f"{name}:{t.dtype}:{tuple(t.shape)}".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
+
+
+class _ChunkServer:
+    """What an inference worker process runs: a core of its own for chunk requests (:mod:`envs.workers`).
+
+    A request is ``(world_from_cam (k, 4, 4), light_scale (k,), generator states)``; the answer is the
+    chunk (tensors as arrays) and the generators' states after the draws.
+    """
+
+    def __init__(self, cfg: EnvConfig) -> None:
+        self.cfg = cfg.replace(inference_processes=None, inference_threads=None, torch_threads=1)
+        self.core: RelocCore | None = None
+
+    def setup(self) -> str:
+        self.core = RelocCore(self.cfg, num_envs=1)
+        return model_digest(self.core.model)
+
+    def __call__(self, request: tuple) -> tuple:
+        world_from_cam, light_scale, states = request
+        generators = [_generator_from_state(state) for state in states]
+        c = self.core.infer_views(world_from_cam, light_scale, generators)
+        chunk = c._replace(samples=c.samples.numpy(), log_lik=c.log_lik.numpy())
+        return chunk, [g.get_state().numpy() for g in generators]
+
+
+def _generator_from_state(state: np.ndarray) -> torch.Generator:
+    g = torch.Generator()
+    g.set_state(torch.from_numpy(state))
+    return g
 
 
 class RelocCore:
@@ -69,14 +120,18 @@ class RelocCore:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.inference_threads = W = cfg.inference_threads or 1
+        self.inference_processes = P = cfg.inference_processes or 1
+        self.chunks = max(W, P)
         # first: before any torch work in a worker; chunked inference runs one intra-op thread per chunk
-        self.threads = configure_threads(1 if W > 1 else cfg.torch_threads)
+        self.threads = configure_threads(1 if self.chunks > 1 else cfg.torch_threads)
         self.cfg = cfg
         self.num_envs = K = int(num_envs)
         self.setup = setup = load_setup(cfg)
-        if W > 1 and setup.device.type != "cpu":
-            raise ValueError(f"inference_threads={W} is a CPU option; the model runs on {setup.device}")
+        for name, n in (("inference_threads", W), ("inference_processes", P)):
+            if n > 1 and setup.device.type != "cpu":
+                raise ValueError(f"{name}={n} is a CPU option; the model runs on {setup.device}")
         self._pool: ThreadPoolExecutor | None = None  # created at the first chunked step
+        self._workers: ProcessWorkers | None = None  # started at the first chunked step
         self._warned_threads = False
         self.model = setup.model
         self.scene = make_scene(
@@ -113,6 +168,11 @@ class RelocCore:
     def torch_threads(self) -> int:
         """torch's intra-op threads in this process now."""
         return torch.get_num_threads()
+
+    @property
+    def worker_pids(self) -> tuple[int, ...]:
+        """Process ids of the ``inference_processes`` workers (empty before they start)."""
+        return () if self._workers is None else self._workers.pids
 
     # ------------------------------------------------------------------------------------------
     # camera state
@@ -152,31 +212,41 @@ class RelocCore:
     def observe(self, idx: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         """Render, localize and score cameras ``idx`` (k,). -> (observation, info) entries of shape (k, ...).
 
-        ``info`` lacks ``collision`` (the caller knows it); ``success`` is computed here. In
-        ``inference_threads`` chunks when there are more than one (see the module docstring): the calling
-        thread renders the chunks in order and hands each to a pool thread as soon as its views exist, so
-        the rendering of the next chunk overlaps the inference of the previous one; the last chunk runs
-        in the calling thread. The timings then add each inference phase's mean over the chunks (close
-        to its share of the wall time) and every chunk's render.
+        ``info`` lacks ``collision`` (the caller knows it); ``success`` is computed here. In chunks when
+        ``inference_threads`` or ``inference_processes`` is above one (see the module docstring); the last
+        chunk runs in the calling thread. Threads: the calling thread renders the chunks in order and hands
+        each to a pool thread as soon as its views exist, so the rendering of the next chunk overlaps the
+        inference of the previous one. Processes: each worker renders its own chunk. The timings add each
+        phase's mean over the chunks (close to its share of the wall time), except a threaded step's
+        render, which adds every chunk's (they run one after the other).
         """
         idx = np.asarray(idx, dtype=np.int64)
         T = self.world_from_cam(idx)
         light = self.light_scale[idx].copy()
         generators = [self.generators[i] for i in idx]
-        bounds = np.linspace(0, len(idx), min(self.inference_threads, len(idx)) + 1).round().astype(int)
+        bounds = np.linspace(0, len(idx), min(self.chunks, len(idx)) + 1).round().astype(int)
         chunks = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
-        pending, images = [], []
-        for c in chunks[:-1]:  # to the pool threads, each as soon as its views exist
-            images.append(self._render(T[c], light[c]))
-            pending.append(self._inference_pool().submit(self._infer_chunk, images[-1], generators[c], T[c]))
-        c = chunks[-1]  # in this thread
-        images.append(self._render(T[c], light[c]))
-        last = self._infer_chunk(images[-1], generators[c], T[c])
-        parts = [f.result() for f in pending] + [last]
-        images = images[0] if len(images) == 1 else np.concatenate(images)
+        if self.inference_processes > 1 and len(chunks) > 1:
+            parts = self._infer_in_processes(T, light, generators, chunks)
+            render_total = False
+        else:
+            pending = []
+            for c in chunks[:-1]:  # to the pool threads, each as soon as its views exist
+                views, seconds = self._render(T[c], light[c])
+                pending.append(
+                    self._inference_pool().submit(self.infer_views, T[c], light[c], generators[c], views, seconds)
+                )
+            c = chunks[-1]  # in this thread
+            last = self.infer_views(T[c], light[c], generators[c])
+            parts = [f.result() for f in pending] + [last]
+            render_total = True
+        images = parts[0].images if len(parts) == 1 else np.concatenate([p.images for p in parts])
         if self.timings is not None:
-            for phase in ("backbone", "scoring"):
-                self.timings[phase] = self.timings.get(phase, 0.0) + sum(p.seconds[phase] for p in parts) / len(parts)
+            for phase in PHASES:
+                total = sum(p.seconds[phase] for p in parts)
+                self.timings[phase] = self.timings.get(phase, 0.0) + (
+                    total if phase == "render" and render_total else total / len(parts)
+                )
         score = np.concatenate([p.score for p in parts])
         samples, log_lik = torch.cat([p.samples for p in parts]), torch.cat([p.log_lik for p in parts])
         obs = {key: np.concatenate([p.obs[key] for p in parts]) for key in parts[0].obs}
@@ -205,13 +275,38 @@ class RelocCore:
         self._remember(idx, images, samples, log_lik, info)
         return obs, info
 
-    def _render(self, world_from_cam: np.ndarray, light_scale: np.ndarray) -> np.ndarray:
-        """The k views (k, H, W, 3) uint8 in one ``render_many`` call (one light scale per view)."""
+    def _infer_in_processes(
+        self, T: np.ndarray, light: np.ndarray, generators: list, chunks: list[slice]
+    ) -> list[_Chunk]:
+        """The chunks but the last in the worker processes (all sent at once), the last in this thread."""
+        workers = self._inference_workers()
+        sent = []
+        try:
+            for j, c in enumerate(chunks[:-1]):
+                workers.send(j, (T[c], light[c], [g.get_state().numpy() for g in generators[c]]))
+                sent.append(j)
+            last = self.infer_views(T[chunks[-1]], light[chunks[-1]], generators[chunks[-1]])
+            parts = []
+            for j, c in enumerate(chunks[:-1]):
+                sent.remove(j)
+                chunk, states = workers.receive(j)
+                for g, state in zip(generators[c], states):
+                    g.set_state(torch.from_numpy(state))
+                samples, log_lik = torch.from_numpy(chunk.samples), torch.from_numpy(chunk.log_lik)
+                parts.append(chunk._replace(samples=samples, log_lik=log_lik))
+        finally:
+            for j in sent:  # this thread's chunk or a worker failed: collect the answers still due
+                try:
+                    workers.receive(j)
+                except Exception:  # noqa: BLE001 - the first error is the one raised
+                    pass
+        return parts + [last]
+
+    def _render(self, world_from_cam: np.ndarray, light_scale: np.ndarray) -> tuple[np.ndarray, float]:
+        """The k views (k, H, W, 3) uint8 in one ``render_many`` call (one light scale per view). -> (views, seconds)."""
         t0 = time.perf_counter()
         images = self.renderer.render_many(self.scene, world_from_cam, light_scale=np.asarray(light_scale, dtype=float))
-        if self.timings is not None:
-            self.timings["render"] = self.timings.get("render", 0.0) + (time.perf_counter() - t0)
-        return images
+        return images, time.perf_counter() - t0
 
     def _inference_pool(self) -> ThreadPoolExecutor:
         """The ``inference_threads - 1`` pool threads of chunked inference (one intra-op thread each)."""
@@ -232,9 +327,35 @@ class RelocCore:
             )
         return self._pool
 
+    def _inference_workers(self) -> ProcessWorkers:
+        """The ``inference_processes - 1`` worker processes (started at the first chunked step)."""
+        if self._workers is None:
+            logger.info("starting %d inference worker process(es)", self.inference_processes - 1)
+            workers = ProcessWorkers(_ChunkServer(self.cfg), self.inference_processes - 1, name="cvae-reloc-inference")
+            mine = model_digest(self.model)
+            for j, theirs in enumerate(workers.ready):
+                if theirs != mine:
+                    workers.close()
+                    raise RuntimeError(
+                        f"inference worker {j} loaded other weights than this env from {self.setup.checkpoint_path} "
+                        "(was the checkpoint replaced after the env was made?)"
+                    )
+            self._workers = workers
+        return self._workers
+
     @torch.no_grad()
-    def _infer_chunk(self, images: np.ndarray, generators: list[torch.Generator], world_from_cam: np.ndarray) -> _Chunk:
-        """Backbone, scoring and summary of one chunk of k images (k, H, W, 3) with true poses (k, 4, 4)."""
+    def infer_views(
+        self,
+        world_from_cam: np.ndarray,
+        light_scale: np.ndarray,
+        generators: list[torch.Generator],
+        images: np.ndarray | None = None,
+        render_seconds: float = 0.0,
+    ) -> _Chunk:
+        """Render (unless ``images`` are given), localize, score and summarize k cameras with true poses
+        (k, 4, 4), light scales (k,) and one generator each (advanced by the draws)."""
+        if images is None:
+            images, render_seconds = self._render(world_from_cam, light_scale)
         cuda = self.setup.device.type == "cuda" and self.timings is not None
         t0 = time.perf_counter()
         feats = self.model.features(images)
@@ -249,12 +370,13 @@ class RelocCore:
         t2 = time.perf_counter()
         obs, info = summarize(samples, world_from_cam, self.t_lo, self.t_hi, self._spread_high)
         return _Chunk(
+            images,
             score.to("cpu", torch.float64).numpy(),
             samples,
             log_lik,
             obs,
             info,
-            {"backbone": t1 - t0, "scoring": t2 - t1},
+            {"render": render_seconds, "backbone": t1 - t0, "scoring": t2 - t1},
         )
 
     def _remember(self, idx, images, samples, log_lik, info) -> None:
@@ -302,5 +424,8 @@ class RelocCore:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
+        if self._workers is not None:
+            self._workers.close()
+            self._workers = None
         self.observed[:] = False
         self.closed = True

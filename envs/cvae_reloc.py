@@ -150,7 +150,8 @@ class CVAERelocEnv(gym.Env):
     include_image=False, continuous=False, reward="confident_correct", start="ood",
     start_families=None, move_step=0.25, turn_step_deg=15.0, pitch_step_deg=10.0, success_t_m=0.5, success_r_deg=10.0,
     confident_uncertainty=None, uncertainty_gain=0.1, step_cost=0.01, success_bonus=1.0,
-    yfov_deg=None, device="cpu", torch_threads=None, inference_threads=None, fuse_backbone=True,
+    yfov_deg=None, device="cpu", torch_threads=None, inference_threads=None, inference_processes=None,
+    fuse_backbone=True,
     render_backend="lean", render_mode=None)``, checked by
     :class:`envs.config.EnvConfig` (``ValueError`` naming the argument and the allowed values):
 
@@ -170,6 +171,11 @@ class CVAERelocEnv(gym.Env):
       chunks whose backbone and scoring run concurrently, one intra-op thread each; it sets the
       process's torch threads to 1 (``None``/1: one batch, ``torch_threads`` threads). On 2 cores,
       ``inference_threads=2`` is the fastest setting measured (``examples/bench_env.py``).
+    * ``inference_processes``: the same split, with the chunks but the last in spawned worker processes
+      that render their own views (:mod:`envs.workers`; the numbers are those of ``inference_threads``
+      with as many chunks, bit for bit). No interpreter lock and no serial rendering between the chunks,
+      for a few seconds of start-up at the first step; a script that uses it needs the
+      ``if __name__ == "__main__":`` guard. Not inside an ``AsyncVectorEnv`` worker (a daemonic process).
     * ``fuse_backbone``: run the model's frozen backbone as its inference twin
       (:meth:`reloc.posemodel.PoseModel.fuse_backbone`: BatchNorm folded into the convolutions, on a
       CPU the activations inside them and the high-resolution layers in blocks of images; the same

@@ -13,7 +13,8 @@ request), and env i equals a single env seeded the same way up to the rounding o
 ``max_episode_steps`` (100, the registered value, when made by ``gym.make_vec``).
 
 On CPU, ``inference_threads=<cores>`` runs chunks of the batch in parallel threads with one intra-op
-thread each (:mod:`envs.core`), the fastest setting ``examples/bench_env.py`` measured on 2 cores.
+thread each, and ``inference_processes=<cores>`` runs them in worker processes with their own renderer
+(:mod:`envs.core`); ``examples/bench_env.py`` measures both on this machine.
 
 For Stable-Baselines3, wrap it with :class:`envs.sb3.SB3VecEnv` (``AutoresetMode.SAME_STEP``).
 """

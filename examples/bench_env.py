@@ -5,13 +5,14 @@
 In one run, on this machine, at N = M = 32 and each image size: env-steps/s of the single env, a
 ``SyncVectorEnv`` of K = 8 single envs, an ``AsyncVectorEnv`` of 2 worker processes (one intra-op
 thread each) and the batched vector env (``vector_entry_point``) at K = 8 and 32, with the main
-process's intra-op threads and with ``inference_threads`` = one per core (chunks of the batch in
-parallel threads, one intra-op thread each), with random actions; at the largest size also the
+process's intra-op threads, with ``inference_threads`` = one per core (chunks of the batch in
+parallel threads, one intra-op thread each) and with ``inference_processes`` = one per core (the chunks
+but one in worker processes with their own renderer, one intra-op thread each), with random actions; at the largest size also the
 single and the batched env with the backbone as trained (``fuse_backbone=False``) and, unless
 ``--no-pyrender``, with pyrender's PBR renderer; the share of a step spent in render / backbone /
 scoring / the rest (measured inside the steps, :attr:`envs.core.RelocCore.timings`); the CPU time
-per env-step of all the processes that step (this one and the async workers: user + system time, every
-thread included) and the cores that kept busy (CPU time / wall time), which split each ratio of
+per env-step of all the processes that step (this one, the async workers and the inference workers:
+user + system time, every thread included) and the cores that kept busy (CPU time / wall time), which split each ratio of
 env-steps/s into less CPU time per env-step times more cores kept busy; and the
 achieved GFLOP/s of the backbone and of the CVAE scoring (FLOPs counted by
 ``torch.utils.flop_counter``) against this machine's fp32 matmul peak measured in the same run (best
@@ -161,6 +162,7 @@ def bench_batched(
     fuse: bool = True,
     inference_threads: int | None = None,
     device: str = "cpu",
+    inference_processes: int | None = None,
 ) -> dict:
     threads = torch.get_num_threads()
     vec = gym.make_vec(
@@ -168,17 +170,20 @@ def bench_batched(
         num_envs=k,
         vectorization_mode="vector_entry_point",
         inference_threads=inference_threads,
+        inference_processes=inference_processes,
         **_env_kwargs(size, backend, fuse, device),
     )
     core = vec.unwrapped.core
-    vec.reset(seed=0)
+    vec.reset(seed=0)  # starts the inference_processes workers
     vec.step(vec.action_space.sample())
     core.timings = {}
     t0 = time.perf_counter()
-    rate, calls, cpu = _run(lambda: vec.step(vec.action_space.sample()), lambda: None, k, seconds, 3)
+    step = lambda: vec.step(vec.action_space.sample())  # noqa: E731
+    rate, calls, cpu = _run(step, lambda: None, k, seconds, 3, core.worker_pids)
     wall = time.perf_counter() - t0
     out = {"mode": "batched", "K": k, "env_steps_per_s": rate, "backend": backend, "fused": fuse, **cpu}
     out["inference_threads"] = inference_threads or 1
+    out["inference_processes"] = inference_processes or 1
     out.update(_shares(core.timings, wall))
     out["ms_per_env_step"] = {p: 1000 * core.timings.get(p, 0.0) / (calls + 2) / k for p in PHASES}
     vec.close()
@@ -288,12 +293,23 @@ def _range(r: dict) -> str:
     return f" ({r['min']:.1f}-{r['max']:.1f})" if len(r.get("rounds", ())) > 1 else ""
 
 
+def _chunking(r: dict) -> str:
+    """How a batched row splits its batch: one batch, or chunks in threads or processes."""
+    if r.get("mode") != "batched":
+        return ""
+    if r.get("inference_processes", 1) > 1:
+        return f"{r['inference_processes']} processes"
+    if r.get("inference_threads", 1) > 1:
+        return f"{r['inference_threads']} threads"
+    return "one batch"
+
+
 def markdown(rows: list[dict], eff: dict, threads: int) -> str:
     lines = [
         f"CVAEReloc-v0, N = M = {N}, {threads} intra-op thread(s) in the main process, {os.cpu_count()} cores; "
         "env-steps/s: median of the interleaved rounds (range)",
         "",
-        "| size | mode | K | inference threads | backbone | renderer | env-steps/s | CPU ms / env-step | cores busy "
+        "| size | mode | K | chunks | backbone | renderer | env-steps/s | CPU ms / env-step | cores busy "
         "| render | backbone | scoring | rest |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -303,7 +319,7 @@ def markdown(rows: list[dict], eff: dict, threads: int) -> str:
         backend, fused = r.get("backend", "lean"), "fused" if r.get("fused", True) else "as trained"
         cpu = f"{r['cpu_ms_per_env_step']:.1f} | {r['cores_busy']:.2f}" if "cores_busy" in r else " | "
         lines.append(
-            f"| {r['size']} | {r['mode']} | {r['K']} | {r.get('inference_threads', '')} | {fused} | {backend} | "
+            f"| {r['size']} | {r['mode']} | {r['K']} | {_chunking(r)} | {fused} | {backend} | "
             f"{r['env_steps_per_s']:.1f}{_range(r)} | {cpu} | {parts} |"
         )
     for size in sorted({r["size"] for r in rows}):
@@ -322,7 +338,7 @@ def markdown(rows: list[dict], eff: dict, threads: int) -> str:
                         f"env-step x {r['cores_busy'] / async_row['cores_busy']:.2f}x the cores kept busy"
                     )
                 lines.append(
-                    f"\n{size}², batched K=32 with {r['inference_threads']} inference thread(s): / single = "
+                    f"\n{size}², batched K=32, {_chunking(r)}: / single = "
                     f"{b32 / single:.2f}x (target >= 3), / async 2 workers = {b32 / async2:.2f}x (target >= 2){split}, "
                     f"{b32:.1f} env-steps/s (target >= 100 at 128²)"
                 )
@@ -355,6 +371,8 @@ def configurations(sizes, compare_pyrender: bool) -> list[tuple]:
             (size, bench_batched, (32,), {}),
             (size, bench_batched, (8,), {"inference_threads": W}),
             (size, bench_batched, (32,), {"inference_threads": W}),
+            (size, bench_batched, (8,), {"inference_processes": W}),
+            (size, bench_batched, (32,), {"inference_processes": W}),
         ]
     big = max(sizes)  # the backbone as trained (unfused), and pyrender's PBR path
     rows += [

@@ -5,6 +5,8 @@ differ by ~2.5e-5, observations and uncertainties by <= 2e-4 after a dozen steps
 compared with an absolute tolerance of FLOAT_ATOL; poses, flags and everything discrete exactly.
 """
 
+import multiprocessing
+import os
 import threading
 
 import gymnasium as gym
@@ -15,6 +17,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 import envs  # noqa: F401  (registers CVAEReloc-v0)
+import envs.core as core_module
 from envs.cvae_reloc import CVAERelocEnv
 from envs.vector import CVAERelocVectorEnv
 
@@ -22,26 +25,35 @@ FLOAT_ATOL = 5e-3
 EXACT_KEYS = {"world_from_cam", "collision", "success", "light_scale", "distance_to_map_m", "distance_to_map_deg"}
 
 
-def assert_batches_match(a, b, where: str) -> None:
-    """Two batched observations or infos agree: exactly for EXACT_KEYS, masks and non-floats; floats to FLOAT_ATOL."""
+def assert_batches_match(a, b, where: str, atol: float = FLOAT_ATOL) -> None:
+    """Two batched observations or infos agree: exactly for EXACT_KEYS, masks and non-floats; floats to
+    ``atol`` (0: bit for bit)."""
     assert set(a) == set(b), (where, sorted(set(a) ^ set(b)))
     for key in a:
         x, y = a[key], b[key]
         if isinstance(x, dict):
-            assert_batches_match(x, y, f"{where}/{key}")
+            assert_batches_match(x, y, f"{where}/{key}", atol)
         elif isinstance(x, np.ndarray) and x.dtype == object:
             for i, (u, v) in enumerate(zip(x, y)):
                 if u is None or v is None:
                     assert u is None and v is None, (where, key, i)
                 else:
-                    assert_batches_match(u, v, f"{where}/{key}[{i}]")
+                    assert_batches_match(u, v, f"{where}/{key}[{i}]", atol)
         else:
             x, y = np.asarray(x), np.asarray(y)
             assert x.shape == y.shape and x.dtype == y.dtype, (where, key, x.shape, y.shape, x.dtype, y.dtype)
-            if key in EXACT_KEYS or key.startswith("_") or x.dtype.kind not in "f":
+            if key in EXACT_KEYS or key.startswith("_") or x.dtype.kind not in "f" or atol == 0:
                 np.testing.assert_array_equal(x, y, err_msg=f"{where}: {key}")
             else:
-                np.testing.assert_allclose(x, y, rtol=0, atol=FLOAT_ATOL, err_msg=f"{where}: {key}")
+                np.testing.assert_allclose(x, y, rtol=0, atol=atol, err_msg=f"{where}: {key}")
+
+
+def _gone(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] == "Z"  # a zombie has ended
+    except FileNotFoundError:
+        return True
 
 
 @pytest.fixture
@@ -135,6 +147,68 @@ def test_inference_threads_split_the_batch_and_give_the_same_numbers(vec_kwargs)
         for thread in pool:
             thread.join(timeout=5)
         assert not any(thread.is_alive() for thread in pool)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def test_inference_processes_give_the_bits_of_inference_threads(vec_kwargs):
+    """inference_processes=3 on 5 cameras: chunks of 2, 1, 2, the first two rendered and run in 2 worker
+    processes (their own renderer and model, one intra-op thread each) and the last in the caller. With the
+    chunks of inference_threads=3 they run the same kernels on the same batch sizes, so every number is the
+    same bit for bit, through SAME_STEP autoresets (the generators' states go to the workers and back)
+    and a masked reset of 2 cameras (chunks of 1 and 1). close ends the workers."""
+    threads = torch.get_num_threads()
+    kw = {**vec_kwargs, "autoreset_mode": AutoresetMode.SAME_STEP}
+    try:
+        a = CVAERelocVectorEnv(5, inference_threads=3, **kw)
+        b = CVAERelocVectorEnv(5, inference_processes=3, **kw)
+        assert torch.get_num_threads() == 1 and b.core.worker_pids == ()  # the workers start at the first step
+        ra, rb = a.reset(seed=3), b.reset(seed=3)
+        assert_batches_match(ra[0], rb[0], "reset obs", atol=0)
+        assert_batches_match(ra[1], rb[1], "reset info", atol=0)
+        pids = b.core.worker_pids
+        assert len(pids) == 2 and os.getpid() not in pids
+        b.core.timings = {}
+        rng = np.random.default_rng(1)
+        ended = 0
+        for t in range(9):
+            actions = rng.integers(0, 8, 5)
+            ra, rb = a.step(actions), b.step(actions)
+            for x, y, what in zip(ra, rb, ("obs", "reward", "terminated", "truncated", "info")):
+                if isinstance(x, dict):
+                    assert_batches_match(x, y, f"step {t} {what}", atol=0)
+                else:
+                    np.testing.assert_array_equal(x, y, err_msg=f"step {t} {what}")
+            ended += int((ra[2] | ra[3]).sum())
+            if t == 4:
+                mask = np.array([False, True, False, False, True])
+                seeds = [None, 7, None, None, 8]
+                ra = a.reset(seed=seeds, options={"reset_mask": mask})
+                rb = b.reset(seed=seeds, options={"reset_mask": mask})
+                assert_batches_match(ra[0], rb[0], "masked reset obs", atol=0)
+                assert_batches_match(ra[1], rb[1], "masked reset info", atol=0)
+        assert ended >= 5  # SAME_STEP autoresets happened
+        assert set(b.core.timings) == {"render", "backbone", "scoring"}
+        assert all(v > 0 for v in b.core.timings.values())
+        assert b.core.worker_pids == pids  # the same workers throughout
+        a.close()
+        b.close()
+        assert all(_gone(pid) for pid in pids)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def test_inference_workers_that_loaded_other_weights_are_refused(vec_kwargs, monkeypatch):
+    """The workers load the checkpoint themselves; the env checks that their weights are its own."""
+    threads = torch.get_num_threads()
+    monkeypatch.setattr(core_module, "model_digest", lambda model: "not the workers' digest")
+    try:
+        vec = CVAERelocVectorEnv(2, inference_processes=2, **vec_kwargs)
+        before = {p.pid for p in multiprocessing.active_children()}
+        with pytest.raises(RuntimeError, match="inference worker 0 loaded other weights than this env from .*tiny"):
+            vec.reset(seed=0)
+        assert {p.pid for p in multiprocessing.active_children()} <= before  # the workers were ended
+        vec.close()
     finally:
         torch.set_num_threads(threads)
 
@@ -243,7 +317,8 @@ def test_single_and_vector_env_run_on_cuda(tiny_kwargs):
 def test_inference_threads_are_a_cpu_option(tiny_kwargs):
     threads = torch.get_num_threads()
     try:
-        with pytest.raises(ValueError, match="inference_threads=2 is a CPU option"):
-            CVAERelocVectorEnv(2, device="cuda", inference_threads=2, **tiny_kwargs)
+        for name in ("inference_threads", "inference_processes"):
+            with pytest.raises(ValueError, match=f"{name}=2 is a CPU option"):
+                CVAERelocVectorEnv(2, device="cuda", **{name: 2}, **tiny_kwargs)
     finally:
         torch.set_num_threads(threads)
