@@ -169,13 +169,14 @@ class CVAERelocEnv(gym.Env):
       worker, otherwise unchanged).
     * ``inference_threads``: for the batched vector env on CPU, split the K cameras into this many
       chunks whose backbone and scoring run concurrently, one intra-op thread each; it sets the
-      process's torch threads to 1 (``None``/1: one batch, ``torch_threads`` threads). On 2 cores,
-      ``inference_threads=2`` is the fastest setting measured (``examples/bench_env.py``).
+      process's torch threads to 1 (``None``/1: one batch, ``torch_threads`` threads).
     * ``inference_processes``: the same split, with the chunks but the last in spawned worker processes
       that render their own views (:mod:`envs.workers`; the numbers are those of ``inference_threads``
       with as many chunks, bit for bit). No interpreter lock and no serial rendering between the chunks,
       for a few seconds of start-up at the first step; a script that uses it needs the
       ``if __name__ == "__main__":`` guard. Not inside an ``AsyncVectorEnv`` worker (a daemonic process).
+      On 2 cores ``inference_processes=2`` was the fastest setting in most runs of
+      ``examples/bench_env.py``, about 5 % above ``inference_threads=2`` (envs/README.md, "Threads").
     * ``fuse_backbone``: run the model's frozen backbone as its inference twin
       (:meth:`reloc.posemodel.PoseModel.fuse_backbone`: BatchNorm folded into the convolutions, on a
       CPU the activations inside them and the high-resolution layers in blocks of images; the same
