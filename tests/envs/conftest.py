@@ -93,3 +93,18 @@ def run_python(code: str, *, cwd=None, env_vars=None, timeout=300) -> subprocess
     return subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, cwd=cwd, env=env
     )
+
+
+def _process_ended(pid: int) -> bool:
+    """Whether process ``pid`` has ended (gone, or a zombie waiting to be reaped)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except FileNotFoundError:
+        return True
+
+
+@pytest.fixture(scope="session")
+def process_ended():
+    """``process_ended(pid)``: whether that process has ended (from ``/proc``)."""
+    return _process_ended

@@ -48,14 +48,6 @@ def assert_batches_match(a, b, where: str, atol: float = FLOAT_ATOL) -> None:
                 np.testing.assert_allclose(x, y, rtol=0, atol=atol, err_msg=f"{where}: {key}")
 
 
-def _gone(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] == "Z"  # a zombie has ended
-    except FileNotFoundError:
-        return True
-
-
 @pytest.fixture
 def vec_kwargs(tiny_kwargs):
     return {**tiny_kwargs, "max_episode_steps": 4}
@@ -151,7 +143,7 @@ def test_inference_threads_split_the_batch_and_give_the_same_numbers(vec_kwargs)
         torch.set_num_threads(threads)
 
 
-def test_inference_processes_give_the_bits_of_inference_threads(vec_kwargs):
+def test_inference_processes_give_the_bits_of_inference_threads(vec_kwargs, process_ended):
     """inference_processes=3 on 5 cameras: chunks of 2, 1, 2, the first two rendered and run in 2 worker
     processes (their own renderer and model, one intra-op thread each) and the last in the caller. With the
     chunks of inference_threads=3 they run the same kernels on the same batch sizes, so every number is the
@@ -193,7 +185,7 @@ def test_inference_processes_give_the_bits_of_inference_threads(vec_kwargs):
         assert b.core.worker_pids == pids  # the same workers throughout
         a.close()
         b.close()
-        assert all(_gone(pid) for pid in pids)
+        assert all(process_ended(pid) for pid in pids)
     finally:
         torch.set_num_threads(threads)
 

@@ -17,15 +17,7 @@ def servers(monkeypatch):
     return importlib.import_module("_worker_servers")
 
 
-def _gone(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] == "Z"  # a zombie has ended
-    except FileNotFoundError:
-        return True
-
-
-def test_workers_answer_requests_in_parallel_with_one_thread_and_end_on_close(servers):
+def test_workers_answer_requests_in_parallel_with_one_thread_and_end_on_close(servers, process_ended):
     workers = ProcessWorkers(servers.Echo(), 2, name="echo")
     try:
         assert len(workers) == 2 and len(set(workers.pids)) == 2 and os.getpid() not in workers.pids
@@ -45,31 +37,30 @@ def test_workers_answer_requests_in_parallel_with_one_thread_and_end_on_close(se
         pids = workers.pids
         workers.close()
         workers.close()  # idempotent
-    assert workers.closed and all(_gone(pid) for pid in pids)
+    assert workers.closed and all(process_ended(pid) for pid in pids)
     with pytest.raises(RuntimeError, match="echo processes are closed"):
         workers.send(0, 1)
 
 
-def test_a_failing_request_raises_with_the_workers_traceback_and_the_worker_serves_on(servers):
+@pytest.fixture
+def echo(servers):
     workers = ProcessWorkers(servers.Echo(), 1, name="echo")
-    try:
-        workers.send(0, "raise")
-        with pytest.raises(WorkerError, match=r"(?s)echo-0 failed:.*ValueError: a bad request"):
-            workers.receive(0)
-        workers.send(0, 4)
-        assert workers.receive(0) == 8
-    finally:
-        workers.close()
+    yield workers
+    workers.close()
 
 
-def test_a_dead_worker_is_named_with_its_exit_code(servers):
-    workers = ProcessWorkers(servers.Echo(), 1, name="echo")
-    try:
-        workers.send(0, "exit")
-        with pytest.raises(WorkerError, match=r"echo-0 \(pid \d+\) died with exit code 3 before its answer"):
-            workers.receive(0)
-    finally:
-        workers.close()
+def test_a_failing_request_raises_with_the_workers_traceback_and_the_worker_serves_on(echo):
+    echo.send(0, "raise")
+    with pytest.raises(WorkerError, match=r"(?s)echo-0 failed:.*ValueError: a bad request"):
+        echo.receive(0)
+    echo.send(0, 4)
+    assert echo.receive(0) == 8
+
+
+def test_a_dead_worker_is_named_with_its_exit_code(echo):
+    echo.send(0, "exit")
+    with pytest.raises(WorkerError, match=r"echo-0 \(pid \d+\) died with exit code 3 before its answer"):
+        echo.receive(0)
 
 
 def test_a_failing_setup_raises_and_leaves_no_process(servers):
