@@ -11,7 +11,8 @@
 :attr:`ProcessWorkers.ready`) and ``__call__(request) -> reply``. The workers are started with the
 ``spawn`` method: the calling process usually holds a GL context and torch's thread pools, which a
 forked child must not inherit. So, as with any spawned process, a script that creates them needs the
-``if __name__ == "__main__":`` guard. Each worker sets torch to one intra-op thread before its setup. A
+``if __name__ == "__main__":`` guard. Each worker sets torch to one intra-op thread before its setup
+and ignores Ctrl-C (the calling process handles it and ends the workers). A
 worker's exception comes back as :class:`WorkerError` with its traceback; a worker that dies (killed,
 out of memory) raises :class:`WorkerError` with its exit code. Workers are daemonic and end with the
 calling process; :meth:`ProcessWorkers.close` (also run when the object is collected) ends them at once.
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import signal
 import traceback
 import weakref
 from multiprocessing.connection import Connection
@@ -40,7 +42,12 @@ class WorkerError(RuntimeError):
 
 
 def _serve(conn: Connection, server: Any) -> None:
-    """A worker's life: one intra-op thread, ``server.setup()``, then requests until ``None`` or EOF."""
+    """A worker's life: one intra-op thread, ``server.setup()``, then requests until ``None`` or EOF.
+
+    Ctrl-C reaches the whole process group; the worker ignores it and leaves it to the calling process,
+    which ends the workers when it closes or exits (and a worker whose pipe closes ends itself).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     torch.set_num_threads(1)
     try:
         conn.send(("ready", server.setup()))
@@ -50,7 +57,7 @@ def _serve(conn: Connection, server: Any) -> None:
     while True:
         try:
             request = conn.recv()
-        except (EOFError, OSError, KeyboardInterrupt):  # the parent went away, or Ctrl-C reached the group
+        except (EOFError, OSError):  # the calling process went away
             return
         if request is None:
             return

@@ -3,6 +3,7 @@
 import importlib
 import multiprocessing
 import os
+import signal
 from pathlib import Path
 
 import pytest
@@ -55,6 +56,13 @@ def test_a_failing_request_raises_with_the_workers_traceback_and_the_worker_serv
         echo.receive(0)
     echo.send(0, 4)
     assert echo.receive(0) == 8
+
+
+def test_a_worker_leaves_ctrl_c_to_the_calling_process(echo):
+    """SIGINT reaches the whole process group at a Ctrl-C; the worker ignores it and serves on."""
+    os.kill(echo.pids[0], signal.SIGINT)
+    echo.send(0, 5)
+    assert echo.receive(0) == 10
 
 
 def test_a_dead_worker_is_named_with_its_exit_code(echo):
