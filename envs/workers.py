@@ -15,7 +15,8 @@ forked child must not inherit. So, as with any spawned process, a script that cr
 and ignores Ctrl-C (the calling process handles it and ends the workers). A
 worker's exception comes back as :class:`WorkerError` with its traceback; a worker that dies (killed,
 out of memory) raises :class:`WorkerError` with its exit code. Workers are daemonic and end with the
-calling process; :meth:`ProcessWorkers.close` (also run when the object is collected) ends them at once.
+calling process; :meth:`ProcessWorkers.close` (also run when the object is collected) ends them: each is
+asked to stop, and one that has not stopped after 5 s (a request in flight) is terminated.
 """
 
 from __future__ import annotations
@@ -162,5 +163,5 @@ class ProcessWorkers:
         return f"{self.name}-{j} (pid {p.pid}) died with exit code {p.exitcode} before {waiting_for}"
 
     def close(self) -> None:
-        """End the workers (at once: a request in flight is dropped). Closing twice is harmless."""
+        """End the workers (a request in flight is dropped; see the module docstring). Closing twice is harmless."""
         self._finalizer()
