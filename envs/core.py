@@ -32,7 +32,6 @@ State per camera: centre (3,), yaw / pitch / roll (rad), light scale, the previo
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import time
 from collections.abc import Sequence
@@ -42,6 +41,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
+from reloc.backbones import backbone_fingerprint
 from synth_scenes import distance_to_trajectory, get_renderer, make_scene, pose_from_xyz_yaw_pitch
 
 from .actions import CameraSteps, action_space, apply_motion
@@ -74,16 +74,6 @@ class _Chunk(NamedTuple):
     seconds: dict[str, float]  # "render", "backbone", "scoring"
 
 
-def model_digest(model: torch.nn.Module) -> str:
-    """A digest of a model's parameters and buffers (names, dtypes, shapes and bytes)."""
-    h = hashlib.blake2b(digest_size=16)
-    for name, t in model.state_dict().items():
-        t = t.detach().to("cpu").contiguous()
-        h.update(f"{name}:{t.dtype}:{tuple(t.shape)}".encode())
-        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
-    return h.hexdigest()
-
-
 class _ChunkServer:
     """What an inference worker process runs: a core of its own for chunk requests (:mod:`envs.workers`).
 
@@ -97,7 +87,7 @@ class _ChunkServer:
 
     def setup(self) -> str:
         self.core = RelocCore(self.cfg, num_envs=1)
-        return model_digest(self.core.model)
+        return backbone_fingerprint(self.core.model)  # any module: all parameters and buffers
 
     def __call__(self, request: tuple) -> tuple:
         world_from_cam, light_scale, states = request
@@ -332,7 +322,7 @@ class RelocCore:
         if self._workers is None:
             logger.info("starting %d inference worker process(es)", self.inference_processes - 1)
             workers = ProcessWorkers(_ChunkServer(self.cfg), self.inference_processes - 1, name="cvae-reloc-inference")
-            mine = model_digest(self.model)
+            mine = backbone_fingerprint(self.model)
             for j, theirs in enumerate(workers.ready):
                 if theirs != mine:
                     workers.close()

@@ -6,14 +6,14 @@ In one run, on this machine, at N = M = 32 and each image size: env-steps/s of t
 ``SyncVectorEnv`` of K = 8 single envs, an ``AsyncVectorEnv`` of 2 worker processes (one intra-op
 thread each) and the batched vector env (``vector_entry_point``) at K = 8 and 32, with the main
 process's intra-op threads, with ``inference_threads`` = one per core (chunks of the batch in
-parallel threads, one intra-op thread each) and with ``inference_processes`` = one per core (the chunks
-but one in worker processes with their own renderer, one intra-op thread each), with random actions; at the largest size also the
-single and the batched env with the backbone as trained (``fuse_backbone=False``) and, unless
+parallel threads, one intra-op thread each) and with ``inference_processes`` = one per core (the
+chunks but one in worker processes with their own renderer, one intra-op thread each), with random
+actions; at the largest size also the single and the batched env with the backbone as trained (``fuse_backbone=False``) and, unless
 ``--no-pyrender``, with pyrender's PBR renderer; the share of a step spent in render / backbone /
 scoring / the rest (measured inside the steps, :attr:`envs.core.RelocCore.timings`); the CPU time
 per env-step of all the processes that step (this one, the async workers and the inference workers:
-user + system time, every thread included) and the cores that kept busy (CPU time / wall time), which split each ratio of
-env-steps/s into less CPU time per env-step times more cores kept busy; and the
+user + system time, every thread included) and the cores that kept busy (CPU time / wall time), which
+split each ratio of env-steps/s into less CPU time per env-step times more cores kept busy; and the
 achieved GFLOP/s of the backbone and of the CVAE scoring (FLOPs counted by
 ``torch.utils.flop_counter``) against this machine's fp32 matmul peak measured in the same run (best
 of 2048^3 and 1024^3 GEMMs on the same threads), and the backbone's ms per image at batch 32 and 1 as

@@ -193,7 +193,7 @@ def test_inference_processes_give_the_bits_of_inference_threads(vec_kwargs, proc
 def test_inference_workers_that_loaded_other_weights_are_refused(vec_kwargs, monkeypatch):
     """The workers load the checkpoint themselves; the env checks that their weights are its own."""
     threads = torch.get_num_threads()
-    monkeypatch.setattr(core_module, "model_digest", lambda model: "not the workers' digest")
+    monkeypatch.setattr(core_module, "backbone_fingerprint", lambda model: "not the workers' digest")
     try:
         vec = CVAERelocVectorEnv(2, inference_processes=2, **vec_kwargs)
         before = {p.pid for p in multiprocessing.active_children()}
