@@ -7,6 +7,10 @@ On ``--device`` (``cuda`` or ``cuda:N``; ``cpu`` runs the same code as a dry run
 * ``scoring``: images/s of ``epistemic_score`` with the env's bundled model at N = M = 32 (batches of 32 and
   256 images) and N = M = 100 (batch 32), and of its backbone (batches of 32 and 256), from features and
   images already on the device;
+* ``augment``: images/s of the training augmentation (METHOD.md §6) at the ``paper`` preset's size (batches
+  of 128 uint8 images of 256 x 341 px, 244 px crops, from host memory as the trainer passes them), batched
+  (:func:`reloc.augment.augment_batch`) and one image at a time through torchvision's functional operations
+  (:func:`reloc.augment.augment_batch_reference`), in interleaved rounds;
 * ``training``: CVAE iterations/s of the ``cpu`` preset (cached features, batch 64, K = 8, MLPs 5x256) and
   of the ``paper`` and ``paper-lite`` presets (ResNet-18 / EfficientNet-Lite0 fine-tuned on augmented
   244 px crops of 256 px images, batch 128, K = 100, MLPs 5x512), on synthetic poses and images from
@@ -41,6 +45,7 @@ from bench_env import bench_batched, bench_single
 
 import envs  # noqa: F401  (registers CVAEReloc-v0)
 from reloc import CVAE, get_preset
+from reloc.augment import augment_batch, augment_batch_reference
 from reloc.diagnostics import LatentCollapseWarning
 from reloc.geometry import se3_exp
 from reloc.io import atomic_write_json, check_output_file
@@ -57,6 +62,10 @@ class Sizes:
 
     score_batches: tuple[int, ...] = (32, 256)
     score_repeats: int = 5
+    augment_batch: int = 128
+    augment_source: tuple[int, int] = (256, 341)  # (H, W) of the uint8 images; the shorter side is kept
+    augment_crop: int = 244
+    augment_repeats: int = 3
     train_presets: tuple[str, ...] = ("cpu", "paper", "paper-lite")
     train_warmup: int = 20
     train_iterations: int = 200
@@ -65,12 +74,21 @@ class Sizes:
     env_ks: tuple[int, ...] = (64, 256)
     env_size: int = 128
     env_seconds: float = 10.0
-    estimates_s: tuple[tuple[str, float], ...] = (("scoring", 60.0), ("training", 150.0), ("env", 120.0))
+    estimates_s: tuple[tuple[str, float], ...] = (
+        ("scoring", 60.0),
+        ("augment", 30.0),
+        ("training", 150.0),
+        ("env", 120.0),
+    )
 
 
 QUICK = Sizes(
     score_batches=(4,),
     score_repeats=1,
+    augment_batch=4,
+    augment_source=(40, 56),
+    augment_crop=32,
+    augment_repeats=1,
     train_presets=("cpu", "paper"),
     train_warmup=1,
     train_iterations=2,
@@ -79,7 +97,7 @@ QUICK = Sizes(
     env_ks=(4,),
     env_size=32,
     env_seconds=0.5,
-    estimates_s=(("scoring", 20.0), ("training", 60.0), ("env", 30.0)),
+    estimates_s=(("scoring", 20.0), ("augment", 5.0), ("training", 60.0), ("env", 30.0)),
 )
 
 
@@ -125,6 +143,28 @@ def part_scoring(device: torch.device, sizes: Sizes) -> dict:
                 )
                 out["score_images_per_s"][f"N=M={nm}, batch {b}"] = b / s
     env.close()
+    return out
+
+
+def part_augment(device: torch.device, sizes: Sizes) -> dict:
+    """Images/s of the training augmentation on ``device``: batched and one image at a time (interleaved
+    rounds, median), from the same uint8 images in host memory with the same draws."""
+    n, (h, w), crop = sizes.augment_batch, sizes.augment_source, sizes.augment_crop
+    images = np.random.default_rng(2).integers(0, 256, (n, h, w, 3), dtype=np.uint8)
+    ways = {"batched": augment_batch, "one_image_at_a_time": augment_batch_reference}
+    seconds: dict[str, list[float]] = {name: [] for name in ways}
+    for r in range(sizes.augment_repeats + 1):  # round 0 warms up
+        for name, fn in ways.items():
+            _sync(device)
+            t = time.perf_counter()
+            fn(images, crop, min(h, w), device, torch.Generator().manual_seed(r))
+            _sync(device)
+            if r:
+                seconds[name].append(time.perf_counter() - t)
+    out = {"batch": n, "source_hw": [h, w], "crop": crop, "rounds": sizes.augment_repeats}
+    for name, times in seconds.items():
+        out[f"{name}_images_per_s"] = n / sorted(times)[len(times) // 2]
+    out["speedup"] = out["batched_images_per_s"] / out["one_image_at_a_time_images_per_s"]
     return out
 
 
@@ -178,6 +218,7 @@ def part_env(device: torch.device, sizes: Sizes) -> dict:
 
 PARTS: dict[str, Callable[[torch.device, Sizes], dict]] = {
     "scoring": part_scoring,
+    "augment": part_augment,
     "training": part_training,
     "env": part_env,
 }
@@ -216,6 +257,13 @@ def markdown(result: dict) -> str:
         lines.append(f"| scoring | backbone, {key} | {v:,.0f} images/s |")
     for key, v in sc.get("score_images_per_s", {}).items():
         lines.append(f"| scoring | epistemic score, {key} | {v:,.0f} images/s |")
+    au = parts.get("augment", {})
+    if "speedup" in au:
+        what = f"{au['batch']} crops of {au['crop']} px from {au['source_hw'][0]} x {au['source_hw'][1]} uint8"
+        lines.append(
+            f"| augment | {what}, batched | {au['batched_images_per_s']:,.0f} images/s "
+            f"({au['speedup']:.1f}x one image at a time: {au['one_image_at_a_time_images_per_s']:,.0f}) |"
+        )
     tr = parts.get("training", {})
     for preset, r in tr.items():
         if isinstance(r, dict) and "iterations_per_s" in r:

@@ -148,7 +148,9 @@ def so3_log(R: torch.Tensor) -> torch.Tensor:
     omega = torch.where(small[..., None], omega_small, omega_big)
     # near-pi branch: a a^T = (sym(R) - c I) / (1 - c); pick the best-conditioned column
     near_pi = (c < 0) & (ss < 0.25)  # theta > ~150 deg and sin(theta) < 0.5
-    if bool(near_pi.any()):
+    # on a CPU the branch runs only when needed; elsewhere always (it leaves the other rows' bits as they
+    # are), since bool(near_pi.any()) would make every call wait for the device
+    if R.device.type != "cpu" or bool(near_pi.any()):
         sym = 0.5 * (R + R.transpose(-1, -2))
         eye = torch.eye(3, dtype=dtype, device=R.device)
         one_minus_c = torch.clamp(1 - c, min=1.0)  # >= 1 on the branch where it is used

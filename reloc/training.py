@@ -6,7 +6,8 @@
 The loop owns what all models share (METHOD.md §3): pose validation, the feature cache of a frozen
 backbone (or on-the-fly features with the §6 augmentation), the data statistics, the seeded
 generators, batch sampling, AdamW with decoupled weight decay and the lr schedule, gradient clipping,
-the non-finite-loss check, periodic diagnostics on a fixed subset, logging, timing, and data-parallel
+the non-finite-loss check (:class:`FiniteLossCheck`: on an accelerator it reads the device only when
+logging, so no iteration waits for the last), periodic diagnostics on a fixed subset, logging, timing, and data-parallel
 training under ``torchrun`` (DistributedDataParallel: every process draws the same global batch and takes
 its 1/world share, gradients are averaged, so the global batch is ``cfg.batch_size`` as configured). The model writes
 only what differs, through hooks (:class:`~reloc.posemodel.PoseModel`): its loss
@@ -39,7 +40,7 @@ from reloc.posemodel import PoseModel, check_images
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["TrainResult", "train_model", "make_optimizer", "optimizer_step", "take_rows"]
+__all__ = ["FiniteLossCheck", "TrainResult", "train_model", "make_optimizer", "optimizer_step", "take_rows"]
 
 DIAGNOSTIC_FRAMES = 256
 
@@ -81,18 +82,50 @@ def make_optimizer(model: torch.nn.Module, cfg: TrainConfig):
     return params, opt, torch.optim.lr_scheduler.LambdaLR(opt, _lr_lambda(cfg))
 
 
-def optimizer_step(loss: torch.Tensor, params, opt, sched, cfg: TrainConfig, it: int) -> None:
-    """One step: non-finite check, backward, optional gradient clipping, AdamW and schedule."""
-    if not torch.isfinite(loss):
-        raise RuntimeError(
-            f"non-finite loss at iteration {it} ({loss.item()}); lower the learning rate or enable grad_clip"
-        )
+def optimizer_step(loss: torch.Tensor, params, opt, sched, cfg: TrainConfig) -> None:
+    """One step: backward, optional gradient clipping, AdamW and schedule."""
     opt.zero_grad(set_to_none=True)
     loss.backward()
     if cfg.grad_clip:
         torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
     opt.step()
     sched.step()
+
+
+class FiniteLossCheck:
+    """Raises on the first non-finite training loss, reading it from the device every ``every`` iterations.
+
+    The first bad iteration and its loss are kept on the loss's device (``torch.where``, no wait), so an
+    accelerator is not made to finish every iteration before the next is queued. ``every = 1`` (the
+    trainer's choice on a CPU, where reading costs nothing) raises before the bad loss's optimizer step;
+    with a larger cadence (on an accelerator: the logging cadence, where the loop reads the device anyway)
+    the steps in between have run, and the error still names the first bad iteration."""
+
+    def __init__(self, every: int = 1) -> None:
+        if every < 1:
+            raise ValueError(f"every must be >= 1, got {every}")
+        self.every = every
+        self._first: torch.Tensor | None = None  # () long: the first bad iteration, -1 while none
+        self._value: torch.Tensor | None = None  # () float: its loss
+
+    def update(self, loss: torch.Tensor, iteration: int, *, check: bool = False) -> None:
+        """Record ``loss`` of ``iteration``; read the record when the cadence (or ``check``) says so."""
+        loss = loss.detach().reshape(()).float()
+        if self._first is None:
+            self._first = torch.full((), -1, dtype=torch.long, device=loss.device)
+            self._value = torch.zeros((), device=loss.device)
+        first_bad = (self._first < 0) & ~torch.isfinite(loss)
+        self._first = torch.where(first_bad, iteration, self._first)
+        self._value = torch.where(first_bad, loss, self._value)
+        if check or (iteration + 1) % self.every == 0:
+            self.check()
+
+    def check(self) -> None:
+        """RuntimeError naming the first non-finite loss recorded so far (one read of the device)."""
+        if self._first is not None and (first := int(self._first)) >= 0:
+            raise RuntimeError(
+                f"non-finite loss at iteration {first} ({float(self._value)}); lower the learning rate or enable grad_clip"
+            )
 
 
 def take_rows(images: Any, idx: torch.Tensor) -> Any:
@@ -223,12 +256,15 @@ def train_model(
     result = TrainResult(feature_seconds=feature_seconds)
     t_train = time.perf_counter()
     bar = tqdm(range(cfg.iterations), desc=f"train {model.kind}", disable=not progress or dist.rank > 0, leave=False)
+    finite = FiniteLossCheck(1 if device.type == "cpu" else cfg.log_every)  # an accelerator is read when logging
     for it in bar:
         idx = dist.shard(torch.randint(N, (cfg.batch_size,), generator=gen_cpu))  # this process's share of the batch
         inputs, are_features = batch_inputs(idx)
         loss, terms = step(inputs, poses[idx.to(device)], gen_dev, it, cfg, features=are_features)
-        optimizer_step(loss, params, opt, sched, cfg, it)
-        if (it + 1) % cfg.log_every == 0 or it + 1 == cfg.iterations:
+        logs = (it + 1) % cfg.log_every == 0 or it + 1 == cfg.iterations
+        finite.update(loss, it, check=logs)
+        optimizer_step(loss, params, opt, sched, cfg)
+        if logs:
             model.eval()
             with torch.no_grad():
                 diag = model.training_diagnostics(

@@ -35,6 +35,10 @@ def test_dry_run_on_cpu_measures_every_part_and_names_the_gl_renderer(tmp_path):
     assert all(v > 0 for v in parts["scoring"]["backbone_images_per_s"].values())
     assert set(parts["scoring"]["score_images_per_s"]) == {"N=M=32, batch 4", "N=M=100, batch 4"}
     assert all(v > 0 for v in parts["scoring"]["score_images_per_s"].values())
+    au = parts["augment"]
+    assert au["batched_images_per_s"] > 0 and au["one_image_at_a_time_images_per_s"] > 0
+    assert au["speedup"] == pytest.approx(au["batched_images_per_s"] / au["one_image_at_a_time_images_per_s"])
+    assert "augment" in res["markdown"]
     for preset in SIZES.train_presets:
         r = parts["training"][preset]
         assert r["iterations_per_s"] > 0 and r["timed_iterations"] == SIZES.train_iterations

@@ -634,6 +634,20 @@ def test_gradients_finite_in_mixed_batch():
     assert bool(torch.isfinite(xi.grad).all())
 
 
+@pytest.mark.parametrize("dtype", [F32, F64], ids=["f32", "f64"])
+def test_near_pi_branch_leaves_the_other_rows_bits(dtype):
+    """so3_log runs its near-pi branch for the whole batch when one row needs it (and always off a CPU,
+    so as not to wait for the device): the other rows must come out bit for bit as without it."""
+    g = gen(36)
+    angles = torch.tensor([0.0, 1e-9, 1e-4, 0.5, 1.0, 2.0, 2.61], dtype=F64)
+    R = torch.from_numpy(Rotation.from_rotvec((rand_axes(7, g) * angles[:, None]).numpy()).as_matrix()).to(dtype)
+    R_pi = torch.from_numpy(Rotation.from_rotvec((rand_axes(1, g) * (PI - 1e-3)).numpy()).as_matrix()).to(dtype)
+    alone, with_pi = G.so3_log(R), G.so3_log(torch.cat([R, R_pi]))
+    assert torch.equal(with_pi[:-1], alone)
+    T = G.make_pose(torch.cat([R, R_pi]), randn(8, 3, g=g).to(dtype))
+    assert torch.equal(G.se3_log(T)[:-1], G.se3_log(T[:-1]))
+
+
 # --------------------------------------------------------------------------------------------
 # float32 accuracy, dtype and device preservation
 

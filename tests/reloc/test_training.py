@@ -15,7 +15,7 @@ from reloc.methods import make_method
 from reloc.methods.rvl import RVLRegressor
 from reloc.model import CVAE
 from reloc.regressor import PoseRegressor
-from reloc.training import TrainResult, train_model
+from reloc.training import FiniteLossCheck, TrainResult, train_model
 
 pytestmark = [
     pytest.mark.usefixtures("one_thread"),
@@ -52,6 +52,19 @@ def test_the_loss_goes_down_for_every_kind_of_model(scenes):
         assert losses[-1] < losses[0], (model.kind, losses)
 
 
+def test_augmented_training_is_seeded(scenes):
+    """Features on the fly with the METHOD.md §6 augmentation (the paper presets' path): same seed, same run."""
+    mcfg, tcfg = scenes.tiny(iterations=4, seed=5)
+    images, poses = scenes.images(16, seed=3)
+    cfg = tcfg.replace(augment=True, cache_features=False, log_every=2, batch_size=8)
+    runs = []
+    for seed in (5, 5, 6):
+        torch.manual_seed(0)
+        model = CVAE(mcfg.replace(resize_shorter=36))
+        runs.append(train_model(model, poses, images=images, cfg=cfg.replace(seed=seed), progress=False).history)
+    assert json.dumps(runs[0]) == json.dumps(runs[1]) and json.dumps(runs[0]) != json.dumps(runs[2])
+
+
 def test_bad_inputs(scenes):
     mcfg, tcfg = scenes.tiny(iterations=2)
     feats, poses = scenes.latent(8, seed=0)
@@ -63,6 +76,49 @@ def test_bad_inputs(scenes):
         train_model(CVAE(mcfg), poses[:1], raw_features=feats[:1], cfg=tcfg)
     with pytest.raises(ValueError, match="cached features need a frozen backbone"):
         train_model(CVAE(mcfg.replace(freeze_backbone=False)), poses, raw_features=feats, cfg=tcfg)
+
+
+def test_a_non_finite_loss_is_named_before_its_step_on_a_cpu(scenes):
+    mcfg, tcfg = scenes.tiny(iterations=20, seed=2)
+    feats, poses = scenes.latent(16, seed=0)
+    model = CVAE(mcfg)
+    real_loss = model.training_loss
+
+    def loss_nan_at_7(features, world_from_cam, generator, iteration, cfg):
+        loss, terms = real_loss(features, world_from_cam, generator, iteration, cfg)
+        return (loss * float("nan") if iteration == 7 else loss), terms
+
+    model.training_loss = loss_nan_at_7
+    with pytest.raises(RuntimeError, match=r"non-finite loss at iteration 7 \(nan\); lower the learning rate"):
+        train_model(model, poses, raw_features=feats, cfg=tcfg.replace(log_every=5), progress=False)
+    assert all(bool(torch.isfinite(p).all()) for p in model.parameters())  # the bad step did not run
+
+
+@pytest.mark.parametrize("every", [1, 4, 100])
+def test_the_finite_loss_check_names_the_first_bad_iteration_at_its_cadence(every):
+    check = FiniteLossCheck(every)
+    losses = [1.0, 2.0, float("inf"), float("nan"), 3.0, 4.0]
+    raised_at = None
+    for it, v in enumerate(losses):
+        try:
+            check.update(torch.tensor(v), it)
+        except RuntimeError as e:
+            raised_at = it
+            assert "non-finite loss at iteration 2 (inf)" in str(e)
+            break
+    assert raised_at == (2 if every == 1 else 3 if every == 4 else None)
+    if raised_at is None:  # not yet read: an explicit check (the trainer's at a log point) raises
+        with pytest.raises(RuntimeError, match=r"iteration 2 \(inf\)"):
+            check.check()
+    with pytest.raises(ValueError, match="every must be >= 1"):
+        FiniteLossCheck(0)
+
+
+def test_the_finite_loss_check_is_quiet_on_finite_losses():
+    check = FiniteLossCheck(2)
+    for it in range(6):
+        check.update(torch.tensor(float(it)), it, check=True)
+    check.check()
 
 
 def _torchrun(args: list[str], nproc: int, cwd: Path) -> subprocess.CompletedProcess:
