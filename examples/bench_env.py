@@ -304,7 +304,7 @@ def _chunking(r: dict) -> str:
     return "one batch"
 
 
-def markdown(rows: list[dict], eff: dict, threads: int) -> str:
+def markdown(rows: list[dict], eff: dict, threads: int, paired: dict | None = None) -> str:
     lines = [
         f"CVAEReloc-v0, N = M = {N}, {threads} intra-op thread(s) in the main process, {os.cpu_count()} cores; "
         "env-steps/s: median of the interleaved rounds (range)",
@@ -342,11 +342,27 @@ def markdown(rows: list[dict], eff: dict, threads: int) -> str:
                     f"{b32 / single:.2f}x (target >= 3), / async 2 workers = {b32 / async2:.2f}x (target >= 2){split}, "
                     f"{b32:.1f} env-steps/s (target >= 100 at 128²)"
                 )
+    for size, entry in (paired or {}).items():
+        parts = []
+        for name in ("single", "async"):
+            e = entry[name]
+            parts.append(
+                f"/ {name} = {e['median']:.2f}x (rounds {min(e['rounds']):.2f}-{max(e['rounds']):.2f}; "
+                f"{e['rounds_meeting_target']} of {len(e['rounds'])} rounds >= {e['target']:g})"
+            )
+        lines.append(f"\n{size}², batched K=32, {entry['chunks']}, paired round by round (median): " + ", ".join(parts))
+    fractions = eff.get("scoring_fraction_of_peak_rounds", [])
+    rounds = (
+        f"; rounds {100 * min(fractions):.0f}-{100 * max(fractions):.0f} %, {sum(f >= 0.5 for f in fractions)} of "
+        f"{len(fractions)} >= 50 %"
+        if len(fractions) > 1
+        else ""
+    )
     lines.append(
         f"\nCompute at batch {eff['batch']}: fp32 matmul peak {eff['matmul_peak_gflops']:.0f} GFLOP/s; backbone "
         f"{eff['backbone_gflops']:.0f} GFLOP/s ({100 * eff['backbone_fraction_of_peak']:.0f} %, "
         f"{eff['backbone_gflop_per_image']:.2f} GFLOP/image); scoring {eff['scoring_gflops']:.0f} GFLOP/s "
-        f"({100 * eff['scoring_fraction_of_peak']:.0f} %, target >= 50 %; {eff['scoring_gflop_per_image']:.2f} "
+        f"({100 * eff['scoring_fraction_of_peak']:.0f} %, target >= 50 %{rounds}; {eff['scoring_gflop_per_image']:.2f} "
         f"GFLOP/image; GEMMs take {100 * eff['scoring_time_share_gemm']:.0f} % of its time)"
     )
     variants = eff.get("backbone_ms_per_image")
@@ -358,9 +374,20 @@ def markdown(rows: list[dict], eff: dict, threads: int) -> str:
     return "\n".join(lines)
 
 
-def configurations(sizes, compare_pyrender: bool) -> list[tuple]:
-    """(size, bench function, args, keyword arguments) of every row, in the order of a round."""
+def configurations(sizes, compare_pyrender: bool, targets_only: bool = False) -> list[tuple]:
+    """(size, bench function, args, keyword arguments) of every row, in the order of a round; with
+    ``targets_only`` just the rows of the targets (single, async, batched K = 32 in processes)."""
     W = os.cpu_count() or 1  # one inference thread per core
+    if targets_only:
+        return [
+            row
+            for size in sizes
+            for row in (
+                (size, bench_single, (), {}),
+                (size, bench_async, (2,), {}),
+                (size, bench_batched, (32,), {"inference_processes": W}),
+            )
+        ]
     rows = []
     for size in sizes:
         rows += [
@@ -385,6 +412,32 @@ def configurations(sizes, compare_pyrender: bool) -> list[tuple]:
     return rows
 
 
+def paired_ratios(rows: list[dict]) -> dict:
+    """Per size: batched K = 32 (the processes row) over the single and over the async env, round by round
+    (the rows of a round ran minutes apart at most, so a slow spell of a shared host touches both sides
+    of a ratio): each round's ratio, their median and how many rounds met the target."""
+    out = {}
+    for size in sorted({r["size"] for r in rows}):
+        default = [r for r in rows if r["size"] == size and r.get("backend") in (None, "lean") and r.get("fused", True)]
+        single = next((r for r in default if r["mode"] == "single"), None)
+        async_row = next((r for r in default if r["mode"] == "async"), None)
+        batched = [r for r in default if r["mode"] == "batched" and r["K"] == 32]
+        if single is None or async_row is None or not batched:
+            continue
+        b32 = max(batched, key=lambda r: r.get("inference_processes", 1))
+        entry = {"chunks": _chunking(b32)}
+        for name, base, target in (("single", single, 3.0), ("async", async_row, 2.0)):
+            ratios = [b / a for b, a in zip(b32["rounds"], base["rounds"])]
+            entry[name] = {
+                "rounds": ratios,
+                "median": float(np.median(ratios)),
+                "target": target,
+                "rounds_meeting_target": sum(x >= target for x in ratios),
+            }
+        out[str(size)] = entry
+    return out
+
+
 def main(
     sizes=(64, 128),
     seconds: float = 6.0,
@@ -392,29 +445,42 @@ def main(
     out: str | None = None,
     compare_pyrender: bool = True,
     repeats: int = 3,
+    targets_only: bool = False,
 ) -> dict:
-    """``repeats`` rounds over all configurations, interleaved (a slow spell of a shared host then
-    touches every row alike); a row reports the median round's env-steps/s and shares, and the range."""
+    """``repeats`` rounds over all configurations and the compute efficiency, interleaved (a slow spell of
+    a shared host then touches every row alike); a row reports the median round's env-steps/s and shares,
+    and the range; the compute efficiency its median round (by the scoring's fraction of the peak) and the
+    fractions of every round. ``targets_only``: just the rows of the targets, and no backbone variants."""
     if out:
         check_output_file(out, "--out", suffix=".json")
     threads = set_threads(threads)
     peak = matmul_peak_gflops(threads)
-    confs = configurations(sizes, compare_pyrender)
+    confs = configurations(sizes, compare_pyrender, targets_only)
     runs: list[list[dict]] = [[] for _ in confs]
+    effs: list[dict] = []
     for r in range(repeats):
         for j, (size, fn, args, kw) in enumerate(confs):
             row = {"size": size, **fn(size, *args, seconds, **kw)}
             logger.info("round %d/%d: %s", r + 1, repeats, row)
             runs[j].append(row)
+        effs.append(compute_efficiency(32, peak))
+        peak = effs[-1]["matmul_peak_gflops"]  # the largest so far
+        logger.info(
+            "round %d/%d: scoring at %.0f %% of the peak", r + 1, repeats, 100 * effs[-1]["scoring_fraction_of_peak"]
+        )
     rows = []
     for rr in runs:
         rates = sorted(x["env_steps_per_s"] for x in rr)
         median = sorted(rr, key=lambda x: x["env_steps_per_s"])[(len(rr) - 1) // 2]
         rows.append({**median, "rounds": [x["env_steps_per_s"] for x in rr], "min": rates[0], "max": rates[-1]})
-    eff = compute_efficiency(32, peak)
-    eff["backbone_ms_per_image"] = backbone_variants(32)
-    result = {"threads": threads, "n_samples": N, "m_samples": M, "repeats": repeats, "rows": rows, "compute": eff}
-    result["markdown"] = markdown(rows, eff, threads)
+    eff = dict(sorted(effs, key=lambda e: e["scoring_fraction_of_peak"])[(len(effs) - 1) // 2])
+    eff["scoring_fraction_of_peak_rounds"] = [e["scoring_fraction_of_peak"] for e in effs]
+    eff["backbone_fraction_of_peak_rounds"] = [e["backbone_fraction_of_peak"] for e in effs]
+    if not targets_only:
+        eff["backbone_ms_per_image"] = backbone_variants(32)
+    result = {"threads": threads, "n_samples": N, "m_samples": M, "repeats": repeats, "targets_only": targets_only}
+    result.update({"rows": rows, "compute": eff, "paired_ratios": paired_ratios(rows)})
+    result["markdown"] = markdown(rows, eff, threads, result["paired_ratios"])
     if out:
         atomic_write_json(out, result)
     return result
@@ -428,12 +494,25 @@ if __name__ == "__main__":
     ap.add_argument("--out", help="also write the JSON here")
     ap.add_argument("--no-pyrender", action="store_true", help="skip the rows with pyrender's PBR renderer")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds over all rows (median reported)")
+    ap.add_argument(
+        "--targets-only",
+        action="store_true",
+        help="only the rows of the targets: single, async, batched K=32 (processes)",
+    )
     a = ap.parse_args()
     if a.repeats < 1 or a.seconds <= 0:
         ap.error("--repeats must be >= 1 and --seconds > 0")
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
-        res = main(tuple(a.sizes), a.seconds, a.threads, a.out, compare_pyrender=not a.no_pyrender, repeats=a.repeats)
+        res = main(
+            tuple(a.sizes),
+            a.seconds,
+            a.threads,
+            a.out,
+            compare_pyrender=not a.no_pyrender,
+            repeats=a.repeats,
+            targets_only=a.targets_only,
+        )
     except ValueError as e:  # a bad --out
         ap.exit(2, f"bench_env.py: error: {e}\n")
     print(json.dumps({k: v for k, v in res.items() if k != "markdown"}, indent=1))
