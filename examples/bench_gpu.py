@@ -49,7 +49,7 @@ from reloc.augment import augment_batch, augment_batch_reference
 from reloc.diagnostics import LatentCollapseWarning
 from reloc.geometry import se3_exp
 from reloc.io import atomic_write_json, check_output_file
-from reloc.runtime import pick_device
+from reloc.runtime import pick_device, set_threads
 from reloc.training import train_model
 from synth_scenes.gl import RenderingUnavailable, gl_strings
 
@@ -332,8 +332,9 @@ if __name__ == "__main__":
     a = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
+        set_threads()  # $CVAE_RELOC_THREADS, else one per core (the host's work: rendering, the per-image reference)
         res = main(a.device, a.budget_s, a.out, QUICK if a.quick else Sizes(), tuple(a.parts))
-    except ValueError as e:  # a bad --out, --device, --parts or --budget-s
+    except ValueError as e:  # a bad --out, --device, --parts, --budget-s or $CVAE_RELOC_THREADS
         ap.exit(2, f"bench_gpu.py: error: {e}\n")
     print(json.dumps({k: v for k, v in res.items() if k != "markdown"}, indent=1))
     print(res["markdown"])
