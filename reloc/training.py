@@ -6,11 +6,11 @@
 The loop owns what all models share (METHOD.md §3): pose validation, the feature cache of a frozen
 backbone (or on-the-fly features with the §6 augmentation), the data statistics, the seeded
 generators, batch sampling, AdamW with decoupled weight decay and the lr schedule, gradient clipping,
-the non-finite-loss check (:class:`FiniteLossCheck`: on an accelerator it reads the device only when
-logging, so no iteration waits for the last), periodic diagnostics on a fixed subset, logging, timing, and data-parallel
-training under ``torchrun`` (DistributedDataParallel: every process draws the same global batch and takes
-its 1/world share, gradients are averaged, so the global batch is ``cfg.batch_size`` as configured). The model writes
-only what differs, through hooks (:class:`~reloc.posemodel.PoseModel`): its loss
+the non-finite-loss check (:class:`FiniteLossCheck`: on an accelerator it reads the device only
+when logging, so no iteration waits for the last), periodic diagnostics on a fixed subset, logging,
+timing, and data-parallel training under ``torchrun`` (DistributedDataParallel: every process draws
+the same global batch and takes its 1/world share, gradients are averaged, so the global batch is
+``cfg.batch_size`` as configured). The model writes only what differs, through hooks (:class:`~reloc.posemodel.PoseModel`): its loss
 (``training_loss``: the negative ELBO for the CVAE, the Lie-algebra NLL for the regressors), its
 diagnostics, and for RVL the pixel dropout of its inputs.
 
