@@ -3,13 +3,13 @@ with sigma ~ U[0.05, 5], ColorJitter(brightness 0.2, contrast 0.2, saturation 0.
 with its own draw per image, applied in that order (torchvision's ColorJitter also draws the order of
 its four operations; here it is fixed). Every random draw comes from the given CPU ``torch.Generator``.
 
-:func:`augment_batch` runs the batch as tensor operations over many images at once (on a GPU the whole
-batch in about 40 kernels, whatever its size): the crops are stacked views, the blur of each image is
-two matrix products with a banded (S, S) matrix that holds its 1-D kernel and the reflect padding, and
-the colour operations take one factor per image. :func:`augment_batch_reference` is the same pipeline
-with the same draws, one image at a time through torchvision's functional operations (a 2-D kernel per
-image, some 30 operations per image). Tests hold the two to :data:`REFERENCE_ATOL`, and
-``examples/bench_gpu.py`` times both.
+:func:`augment_batch` runs the batch as tensor operations over many images at once (on a GPU as one
+block: about 110 tensor operations whatever the batch size, counted without views). The crops are
+stacked views; the blur of each image is two matrix products with a banded (S, S) matrix that holds its
+1-D kernel and the reflect padding; the colour operations take one factor per image.
+:func:`augment_batch_reference` is the same pipeline with the same draws, one image at a time through
+torchvision's functional operations (a 2-D kernel per image; about 77 tensor operations per image).
+Tests hold the two to :data:`REFERENCE_ATOL`, and ``examples/bench_gpu.py`` times both.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ BRIGHTNESS, CONTRAST, SATURATION, HUE = 0.2, 0.2, 0.2, 0.1
 REFERENCE_ATOL = 1e-5
 """Largest |batched - reference| of a pixel value (in [0, 1]) that the tests accept. The matrix blur and
 the blends round differently from torchvision's 2-D kernel and ``mul().add_(alpha=)``: measured up to
-3.1e-6 (mean 1.5e-7) over crops of 32 to 244 px."""
+3.3e-6 (mean 1.5e-7) over crops of 32 to 244 px."""
 
 BLOCK_BYTES = 2**20
 """Bytes of the float crops of one block of :func:`augment_batch` on a CPU (at least one image): one
