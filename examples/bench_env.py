@@ -1,6 +1,7 @@
 """Environment throughput benchmark: env-steps/s of CVAEReloc-v0 as RL users run it (prints JSON + Markdown).
 
-    python examples/bench_env.py [--sizes 64 128] [--seconds 6] [--threads 1] [--repeats 3] [--out bench_env.json]
+    python examples/bench_env.py [--sizes 64 128] [--seconds 6] [--threads 1] [--repeats 3] [--targets-only]
+                                 [--out bench_env.json]
 
 In one run, on this machine, at N = M = 32 and each image size: env-steps/s of the single env, a
 ``SyncVectorEnv`` of K = 8 single envs, an ``AsyncVectorEnv`` of 2 worker processes (one intra-op
@@ -200,10 +201,11 @@ def _shares(timings: dict, wall: float) -> dict:
 @torch.no_grad()
 def compute_efficiency(k: int, peak: float, repeats: int = 5) -> dict:
     """GFLOP/s of the backbone and the scoring at batch ``k`` (bundled model, random inputs), against the
-    larger of ``peak`` (the run's start) and the matmul peak measured again right before (a shared host's
-    speed drifts over a run: the fractions are then conservative)."""
-    peak_start, peak_now = peak, matmul_peak_gflops(torch.get_num_threads())
-    peak = max(peak_start, peak_now)
+    larger of ``peak`` (measured before) and the matmul peak measured again right before (a shared host's
+    speed drifts over a run: the fractions are then conservative; :func:`main` divides every round by the
+    run's largest peak)."""
+    peak_before, peak_now = peak, matmul_peak_gflops(torch.get_num_threads())
+    peak = max(peak_before, peak_now)
     env = gym.make("CVAEReloc-v0", n_samples=N, m_samples=M)
     plain = gym.make("CVAEReloc-v0", n_samples=N, m_samples=M, fuse_backbone=False)
     model = env.unwrapped.model
@@ -240,7 +242,7 @@ def compute_efficiency(k: int, peak: float, repeats: int = 5) -> dict:
     return {
         "batch": k,
         "matmul_peak_gflops": peak,
-        "matmul_peak_gflops_at_start_and_here": [peak_start, peak_now],
+        "matmul_peak_gflops_before_and_here": [peak_before, peak_now],
         "backbone_gflop_per_image": backbone_flops / k / 1e9,
         "backbone_gflops": gf_b,
         "backbone_fraction_of_peak": gf_b / peak,
@@ -289,6 +291,11 @@ def backbone_variants(k: int, repeats: int = 5) -> dict:
     return out
 
 
+def _default_rows(rows: list[dict], size: int) -> list[dict]:
+    """The rows of ``size`` in each mode's default configuration: the lean renderer, the fused backbone."""
+    return [r for r in rows if r["size"] == size and r.get("backend") in (None, "lean") and r.get("fused", True)]
+
+
 def _range(r: dict) -> str:
     return f" ({r['min']:.1f}-{r['max']:.1f})" if len(r.get("rounds", ())) > 1 else ""
 
@@ -323,8 +330,7 @@ def markdown(rows: list[dict], eff: dict, threads: int, paired: dict | None = No
             f"{r['env_steps_per_s']:.1f}{_range(r)} | {cpu} | {parts} |"
         )
     for size in sorted({r["size"] for r in rows}):
-        # the default configuration of each mode: lean renderer, fused backbone
-        default = [r for r in rows if r["size"] == size and r.get("backend") in (None, "lean") and r.get("fused", True)]
+        default = _default_rows(rows, size)
         single = next(r["env_steps_per_s"] for r in default if r["mode"] == "single")
         async_row = next(r for r in default if r["mode"] == "async")
         async2 = async_row["env_steps_per_s"]
@@ -350,7 +356,8 @@ def markdown(rows: list[dict], eff: dict, threads: int, paired: dict | None = No
                 f"/ {name} = {e['median']:.2f}x (rounds {min(e['rounds']):.2f}-{max(e['rounds']):.2f}; "
                 f"{e['rounds_meeting_target']} of {len(e['rounds'])} rounds >= {e['target']:g})"
             )
-        lines.append(f"\n{size}², batched K=32, {entry['chunks']}, paired round by round (median): " + ", ".join(parts))
+        head = f"\n{size}², batched K=32, {entry['chunks']}, paired round by round (median): "
+        lines.append(head + ", ".join(parts))
     fractions = eff.get("scoring_fraction_of_peak_rounds", [])
     rounds = (
         f"; rounds {100 * min(fractions):.0f}-{100 * max(fractions):.0f} %, {sum(f >= 0.5 for f in fractions)} of "
@@ -378,29 +385,26 @@ def configurations(sizes, compare_pyrender: bool, targets_only: bool = False) ->
     """(size, bench function, args, keyword arguments) of every row, in the order of a round; with
     ``targets_only`` just the rows of the targets (single, async, batched K = 32 in processes)."""
     W = os.cpu_count() or 1  # one inference thread per core
-    if targets_only:
-        return [
-            row
-            for size in sizes
-            for row in (
-                (size, bench_single, (), {}),
-                (size, bench_async, (2,), {}),
-                (size, bench_batched, (32,), {"inference_processes": W}),
-            )
-        ]
     rows = []
     for size in sizes:
+        single, async2 = (size, bench_single, (), {}), (size, bench_async, (2,), {})
+        target = (size, bench_batched, (32,), {"inference_processes": W})
+        if targets_only:
+            rows += [single, async2, target]
+            continue
         rows += [
-            (size, bench_single, (), {}),
+            single,
             (size, bench_sync, (8,), {}),
-            (size, bench_async, (2,), {}),
+            async2,
             (size, bench_batched, (8,), {}),
             (size, bench_batched, (32,), {}),
             (size, bench_batched, (8,), {"inference_threads": W}),
             (size, bench_batched, (32,), {"inference_threads": W}),
             (size, bench_batched, (8,), {"inference_processes": W}),
-            (size, bench_batched, (32,), {"inference_processes": W}),
+            target,
         ]
+    if targets_only:
+        return rows
     big = max(sizes)  # the backbone as trained (unfused), and pyrender's PBR path
     rows += [
         (big, bench_single, (), {"fuse": False}),
@@ -413,12 +417,13 @@ def configurations(sizes, compare_pyrender: bool, targets_only: bool = False) ->
 
 
 def paired_ratios(rows: list[dict]) -> dict:
-    """Per size: batched K = 32 (the processes row) over the single and over the async env, round by round
-    (the rows of a round ran minutes apart at most, so a slow spell of a shared host touches both sides
-    of a ratio): each round's ratio, their median and how many rounds met the target."""
+    """Per size: batched K = 32 (the row with the most inference processes) over the single and over the
+    async env, round by round (a round's rows run minutes apart at most, about one with ``--targets-only``,
+    so a slow spell of a shared host touches both sides of a ratio): each round's ratio, their median and
+    how many rounds met the target."""
     out = {}
     for size in sorted({r["size"] for r in rows}):
-        default = [r for r in rows if r["size"] == size and r.get("backend") in (None, "lean") and r.get("fused", True)]
+        default = _default_rows(rows, size)
         single = next((r for r in default if r["mode"] == "single"), None)
         async_row = next((r for r in default if r["mode"] == "async"), None)
         batched = [r for r in default if r["mode"] == "batched" and r["K"] == 32]
@@ -449,8 +454,9 @@ def main(
 ) -> dict:
     """``repeats`` rounds over all configurations and the compute efficiency, interleaved (a slow spell of
     a shared host then touches every row alike); a row reports the median round's env-steps/s and shares,
-    and the range; the compute efficiency its median round (by the scoring's fraction of the peak) and the
-    fractions of every round. ``targets_only``: just the rows of the targets, and no backbone variants."""
+    and the range; the compute efficiency its median round (by the scoring's fraction of the run's largest
+    matmul peak) and the figures of every round. ``targets_only``: just the rows of the targets, and no
+    backbone variants."""
     if out:
         check_output_file(out, "--out", suffix=".json")
     threads = set_threads(threads)
@@ -465,17 +471,20 @@ def main(
             runs[j].append(row)
         effs.append(compute_efficiency(32, peak))
         peak = effs[-1]["matmul_peak_gflops"]  # the largest so far
-        logger.info(
-            "round %d/%d: scoring at %.0f %% of the peak", r + 1, repeats, 100 * effs[-1]["scoring_fraction_of_peak"]
-        )
+        logger.info("round %d/%d: scoring at %.0f GFLOP/s", r + 1, repeats, effs[-1]["scoring_gflops"])
+    for e in effs:  # every round against the run's largest peak
+        e["matmul_peak_gflops"] = peak
+        for part in ("backbone", "scoring"):
+            e[f"{part}_fraction_of_peak"] = e[f"{part}_gflops"] / peak
     rows = []
     for rr in runs:
         rates = sorted(x["env_steps_per_s"] for x in rr)
         median = sorted(rr, key=lambda x: x["env_steps_per_s"])[(len(rr) - 1) // 2]
         rows.append({**median, "rounds": [x["env_steps_per_s"] for x in rr], "min": rates[0], "max": rates[-1]})
     eff = dict(sorted(effs, key=lambda e: e["scoring_fraction_of_peak"])[(len(effs) - 1) // 2])
-    eff["scoring_fraction_of_peak_rounds"] = [e["scoring_fraction_of_peak"] for e in effs]
-    eff["backbone_fraction_of_peak_rounds"] = [e["backbone_fraction_of_peak"] for e in effs]
+    for key in ("scoring_fraction_of_peak", "backbone_fraction_of_peak", "scoring_gflops", "backbone_gflops"):
+        eff[f"{key}_rounds"] = [e[key] for e in effs]
+    eff["matmul_peak_gflops_rounds"] = [e["matmul_peak_gflops_before_and_here"][1] for e in effs]
     if not targets_only:
         eff["backbone_ms_per_image"] = backbone_variants(32)
     result = {"threads": threads, "n_samples": N, "m_samples": M, "repeats": repeats, "targets_only": targets_only}

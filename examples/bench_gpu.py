@@ -62,7 +62,7 @@ class Sizes:
 
     score_batches: tuple[int, ...] = (32, 256)
     score_repeats: int = 5
-    augment_batch: int = 128
+    augment_images: int = 128
     augment_source: tuple[int, int] = (256, 341)  # (H, W) of the uint8 images; the shorter side is kept
     augment_crop: int = 244
     augment_repeats: int = 3
@@ -85,7 +85,7 @@ class Sizes:
 QUICK = Sizes(
     score_batches=(4,),
     score_repeats=1,
-    augment_batch=4,
+    augment_images=4,
     augment_source=(40, 56),
     augment_crop=32,
     augment_repeats=1,
@@ -149,7 +149,7 @@ def part_scoring(device: torch.device, sizes: Sizes) -> dict:
 def part_augment(device: torch.device, sizes: Sizes) -> dict:
     """Images/s of the training augmentation on ``device``: batched and one image at a time (interleaved
     rounds, median), from the same uint8 images in host memory with the same draws."""
-    n, (h, w), crop = sizes.augment_batch, sizes.augment_source, sizes.augment_crop
+    n, (h, w), crop = sizes.augment_images, sizes.augment_source, sizes.augment_crop
     images = np.random.default_rng(2).integers(0, 256, (n, h, w, 3), dtype=np.uint8)
     ways = {"batched": augment_batch, "one_image_at_a_time": augment_batch_reference}
     seconds: dict[str, list[float]] = {name: [] for name in ways}

@@ -21,13 +21,17 @@ import torch
 from torch.nn import functional as F
 from torchvision.transforms.v2 import functional as TF
 
+from reloc.runtime import to_device
+
 __all__ = ["AugmentParams", "REFERENCE_ATOL", "augment_batch", "augment_batch_reference", "draw_params"]
 
 SIGMA_RANGE = (0.05, 5.0)
 BRIGHTNESS, CONTRAST, SATURATION, HUE = 0.2, 0.2, 0.2, 0.1
 
 REFERENCE_ATOL = 1e-5
-"""Largest |batched - reference| of a pixel value (in [0, 1]) that the tests accept. The matrix blur and
+"""Largest |batched - reference| of a pixel value (in [0, 1]) that the tests accept, on a CPU (on CUDA,
+torchvision's blur is a cuDNN convolution, which may run in TF32 unless ``torch.backends.cudnn.allow_tf32``
+is off). The matrix blur and
 the blends round differently from torchvision's 2-D kernel and ``mul().add_(alpha=)``: measured up to
 3.3e-6 (mean 1.5e-7) over crops of 32 to 244 px."""
 
@@ -91,10 +95,10 @@ def augment_batch(
     p = draw_params(generator, B, *size, image_size)
     device, S = torch.device(device), image_size
     block = max(1, BLOCK_BYTES // (3 * S * S * 4)) if device.type == "cpu" else B
-    factors = torch.stack([p.brightness, p.contrast, p.saturation, p.hue], 1).to(device, torch.float32)
-    out = torch.empty(B, 3, S, S, device=device)
+    factors = to_device(torch.stack([p.brightness, p.contrast, p.saturation, p.hue], 1).float(), device)
+    out = torch.empty(B, 3, S, S, dtype=torch.float32, device=device)
     corners = list(zip(p.top.tolist(), p.left.tolist()))
-    hwc = images.dtype in (np.uint8, torch.uint8)
+    hwc = images.dtype in (np.uint8, torch.uint8)  # the layout _layout checked: (B, H, W, 3) for uint8
     for b0 in range(0, B, block):
         b1 = min(b0 + block, B)
         if size == (h, w):  # crop first, in the input's layout
@@ -154,11 +158,12 @@ def _to_float(images, device: torch.device) -> torch.Tensor:
     if isinstance(images, np.ndarray):
         images = torch.from_numpy(np.ascontiguousarray(images))
     if images.dtype == torch.uint8:
-        return images.to(device).permute(0, 3, 1, 2).contiguous().float() / 255.0  # NCHW-contiguous
-    return images.to(device=device, dtype=torch.float32)
+        return to_device(images, device).permute(0, 3, 1, 2).contiguous().float() / 255.0  # NCHW-contiguous
+    return to_device(images, device).to(torch.float32)
 
 
 def _resized_size(height: int, width: int, resize_shorter: int) -> tuple[int, int]:
+    """(H', W') of an (H, W) image scaled so that its shorter side is ``resize_shorter`` (unchanged if it is)."""
     if min(height, width) == resize_shorter:
         return height, width
     s = resize_shorter / min(height, width)
@@ -192,7 +197,7 @@ def _blur_matrix(
     K = int(kernel_size.max())
     t = torch.arange(K, dtype=torch.float64) - K // 2  # (K,) taps
     w = torch.exp(-0.5 * (t[None] / sigma[:, None]) ** 2) * (t.abs()[None] <= (kernel_size[:, None] // 2))
-    w = (w / w.sum(-1, keepdim=True)).to(device, dtype)  # (b, K)
+    w = to_device((w / w.sum(-1, keepdim=True)).to(dtype), device)  # (b, K)
     src = torch.arange(size, device=device)[:, None] + torch.arange(-(K // 2), K // 2 + 1, device=device)[None]
     src = torch.where(src < 0, -src, torch.where(src > size - 1, 2 * (size - 1) - src, src))  # (S, K)
     # flat index of (image, output pixel, input pixel); a 1-D scatter_add_ has a deterministic CUDA kernel,

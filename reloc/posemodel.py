@@ -31,7 +31,7 @@ from reloc.checkpoint import save_checkpoint
 from reloc.config import ModelConfig, TrainConfig
 from reloc.geometry import check_world_from_cam, make_pose, matrix_to_rotation_6d, rotation_6d_to_matrix
 from reloc.normalization import TranslationNormalizer
-from reloc.runtime import extract_features
+from reloc.runtime import extract_features, to_device
 
 __all__ = ["PoseModel", "prepare_images", "check_images"]
 
@@ -62,13 +62,13 @@ def prepare_images(images: Any, image_size: int, resize_shorter: int, device: to
             images = images[None]
         if images.dim() != 4 or images.shape[-1] != 3:
             raise ValueError(f"uint8 images must have shape (B, H, W, 3), got {tuple(images.shape)}")
-        x = images.to(device).permute(0, 3, 1, 2).float() / 255.0
+        x = to_device(images, device).permute(0, 3, 1, 2).float() / 255.0
     elif images.is_floating_point():
         if images.dim() == 3:
             images = images[None]
         if images.dim() != 4 or images.shape[1] != 3:
             raise ValueError(f"float images must have shape (B, 3, H, W) in [0, 1], got {tuple(images.shape)}")
-        x = images.to(device=device, dtype=torch.float32)
+        x = to_device(images, device).to(torch.float32)
         if not torch.isfinite(x).all():
             raise ValueError("images contain NaN or inf")
     else:

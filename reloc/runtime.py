@@ -29,6 +29,7 @@ __all__ = [
     "set_threads",
     "num_threads",
     "extract_features",
+    "to_device",
     "THREADS_ENV",
 ]
 
@@ -66,6 +67,16 @@ def pick_device(device: str | torch.device | None = "auto") -> torch.device:
     if dev.type == "mps" and "mps" not in available_devices():
         raise ValueError(f"device 'mps' is not available here; available: {', '.join(available_devices())}")
     return dev
+
+
+def to_device(tensor: torch.Tensor, device: str | torch.device) -> torch.Tensor:
+    """``tensor`` on ``device``. From host memory to CUDA through pinned memory and ``non_blocking``: a
+    plain ``.to("cuda")`` of pageable memory waits for all the work queued on the stream, so a training
+    loop that copies its batch indices that way waits for the previous iteration every iteration."""
+    device = torch.device(device)
+    if device.type == "cuda" and tensor.device.type == "cpu":
+        return tensor.pin_memory().to(device, non_blocking=True)
+    return tensor.to(device)
 
 
 def set_threads(n: int | None = None) -> int:

@@ -10,9 +10,9 @@ the non-finite-loss check (:class:`FiniteLossCheck`: on an accelerator it reads 
 when logging, so no iteration waits for the last), periodic diagnostics on a fixed subset, logging,
 timing, and data-parallel training under ``torchrun`` (DistributedDataParallel: every process draws
 the same global batch and takes its 1/world share, gradients are averaged, so the global batch is
-``cfg.batch_size`` as configured). The model writes only what differs, through hooks (:class:`~reloc.posemodel.PoseModel`): its loss
-(``training_loss``: the negative ELBO for the CVAE, the Lie-algebra NLL for the regressors), its
-diagnostics, and for RVL the pixel dropout of its inputs.
+``cfg.batch_size`` as configured). The model writes only what differs, through hooks
+(:class:`~reloc.posemodel.PoseModel`): its loss (``training_loss``: the negative ELBO for the CVAE, the
+Lie-algebra NLL for the regressors), its diagnostics, and for RVL the pixel dropout of its inputs.
 
 Seeds: ``cfg.seed`` draws the batches and the augmentation (CPU generator), ``cfg.seed + 1`` every
 draw on the model's device (z, dropout masks, pixel masks), ``cfg.seed + 2`` the diagnostics subset
@@ -37,6 +37,7 @@ from reloc.augment import augment_batch
 from reloc.config import TrainConfig
 from reloc.geometry import check_world_from_cam
 from reloc.posemodel import PoseModel, check_images
+from reloc.runtime import to_device
 
 logger = logging.getLogger(__name__)
 
@@ -99,7 +100,9 @@ class FiniteLossCheck:
     accelerator is not made to finish every iteration before the next is queued. ``every = 1`` (the
     trainer's choice on a CPU, where reading costs nothing) raises before the bad loss's optimizer step;
     with a larger cadence (on an accelerator: the logging cadence, where the loop reads the device anyway)
-    the steps in between have run, and the error still names the first bad iteration."""
+    the steps in between have run, and the error still names the first bad iteration. Under
+    ``torch.distributed`` a check takes the earliest bad iteration of all the processes (one all-reduce),
+    so they all raise together; they must then check at the same iterations (the trainer's do)."""
 
     def __init__(self, every: int = 1) -> None:
         if every < 1:
@@ -122,9 +125,19 @@ class FiniteLossCheck:
 
     def check(self) -> None:
         """RuntimeError naming the first non-finite loss recorded so far (one read of the device)."""
-        if self._first is not None and (first := int(self._first)) >= 0:
+        if self._first is None:
+            return
+        first = self._first
+        if torch.distributed.is_available() and torch.distributed.is_initialized():
+            never = torch.iinfo(torch.long).max
+            first = torch.where(first >= 0, first, never)
+            torch.distributed.all_reduce(first, op=torch.distributed.ReduceOp.MIN)
+            first = torch.where(first == never, -1, first)
+        if (at := int(first)) >= 0:
+            mine = int(self._first) == at
+            value = f"{float(self._value)}" if mine else "on another process"
             raise RuntimeError(
-                f"non-finite loss at iteration {first} ({float(self._value)}); lower the learning rate or enable grad_clip"
+                f"non-finite loss at iteration {at} ({value}); lower the learning rate or enable grad_clip"
             )
 
 
@@ -233,13 +246,14 @@ def train_model(
         with torch.no_grad():
             return model.features(take_rows(images, diag_idx))
 
-    def batch_inputs(idx: torch.Tensor) -> tuple[torch.Tensor, bool]:
-        """The batch's normalised cached features (True), or its preprocessed, augmented images (False)."""
+    def batch_inputs(idx: torch.Tensor, idx_dev: torch.Tensor) -> tuple[torch.Tensor, bool]:
+        """The batch's normalised cached features (True), or its preprocessed, augmented images (False);
+        ``idx`` on the host, ``idx_dev`` the same indices on the device."""
         if feats_all is not None:
             if feats_all.shape[0] == 1:
-                return feats_all[0][idx.to(device)], True
+                return feats_all[0][idx_dev], True
             k = torch.randint(feats_all.shape[0], (len(idx),), generator=gen_cpu)  # one cached copy per pair
-            return feats_all[k.to(device), idx.to(device)], True
+            return feats_all[to_device(k, device), idx_dev], True
         batch = take_rows(images, idx)
         c = model.config
         x = (
@@ -259,8 +273,9 @@ def train_model(
     finite = FiniteLossCheck(1 if device.type == "cpu" else cfg.log_every)  # an accelerator is read when logging
     for it in bar:
         idx = dist.shard(torch.randint(N, (cfg.batch_size,), generator=gen_cpu))  # this process's share of the batch
-        inputs, are_features = batch_inputs(idx)
-        loss, terms = step(inputs, poses[idx.to(device)], gen_dev, it, cfg, features=are_features)
+        idx_dev = to_device(idx, device)  # without waiting for the device
+        inputs, are_features = batch_inputs(idx, idx_dev)
+        loss, terms = step(inputs, poses[idx_dev], gen_dev, it, cfg, features=are_features)
         logs = (it + 1) % cfg.log_every == 0 or it + 1 == cfg.iterations
         finite.update(loss, it, check=logs)
         optimizer_step(loss, params, opt, sched, cfg)

@@ -36,6 +36,9 @@ def test_float_input_and_shape_errors():
         ("uint8", 6, 40, 56, 32, 40),  # no resize: the crops are cut before the float conversion
         ("uint8", 5, 40, 56, 32, 36),  # resized first
         ("float", 4, 36, 36, 32, 36),
+        ("float-numpy", 3, 40, 44, 32, 40),
+        ("uint8-torch", 3, 40, 44, 32, 40),
+        ("uint8-torch", 3, 40, 44, 32, 36),
         ("uint8", 3, 128, 170, 112, 128),
         ("uint8", 2, 20, 18, 16, 16),  # sigma up to 5 at a 16 px crop: kernels capped at 15, reflection in both corners
     ],
@@ -43,8 +46,11 @@ def test_float_input_and_shape_errors():
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_batched_augmentation_matches_torchvision_one_image_at_a_time(layout, n, h, w, crop, shorter, seed):
     imgs = _images(n, h, w)
-    if layout == "float":
+    if layout.startswith("float"):
         imgs = torch.from_numpy(imgs).permute(0, 3, 1, 2).float() / 255
+        imgs = imgs.numpy() if layout == "float-numpy" else imgs
+    elif layout == "uint8-torch":
+        imgs = torch.from_numpy(imgs)
     cpu = torch.device("cpu")
     got = augment_batch(imgs, crop, shorter, cpu, torch.Generator().manual_seed(seed))
     want = augment_batch_reference(imgs, crop, shorter, cpu, torch.Generator().manual_seed(seed))
@@ -55,6 +61,7 @@ def test_batched_augmentation_matches_torchvision_one_image_at_a_time(layout, n,
 def test_one_block_gives_the_bits_of_many(monkeypatch):
     """A GPU runs the batch as one block; a CPU in blocks of BLOCK_BYTES. The blocks do not interact."""
     imgs = _images(7, 40, 56)
+    monkeypatch.setattr(augment, "BLOCK_BYTES", 1)  # one image per block
     blocks = augment_batch(imgs, 32, 36, torch.device("cpu"), torch.Generator().manual_seed(3))
     monkeypatch.setattr(augment, "BLOCK_BYTES", 2**40)
     one = augment_batch(imgs, 32, 36, torch.device("cpu"), torch.Generator().manual_seed(3))

@@ -648,6 +648,14 @@ def test_near_pi_branch_leaves_the_other_rows_bits(dtype):
     assert torch.equal(G.se3_log(T)[:-1], G.se3_log(T[:-1]))
 
 
+def test_so3_log_off_the_cpu_reads_no_value():
+    """Off a CPU the near-pi branch runs unconditionally, so so3_log (and se3_log) never asks the device
+    for a value: on the "meta" device, which has none, both run and keep the shapes."""
+    R = torch.eye(3).expand(5, 3, 3).to("meta")
+    assert G.so3_log(R).shape == (5, 3) and G.so3_log(R).device.type == "meta"
+    assert G.se3_log(torch.eye(4).expand(2, 5, 4, 4).to("meta")).shape == (2, 5, 6)
+
+
 # --------------------------------------------------------------------------------------------
 # float32 accuracy, dtype and device preservation
 

@@ -114,6 +114,29 @@ def test_the_finite_loss_check_names_the_first_bad_iteration_at_its_cadence(ever
         FiniteLossCheck(0)
 
 
+def test_under_distributed_every_process_raises_at_the_earliest_bad_iteration(monkeypatch):
+    """Two processes, simulated: this one saw a bad loss at iteration 3, the other at 1 (all_reduce MIN)."""
+    monkeypatch.setattr(torch.distributed, "is_initialized", lambda: True)
+    other = {"first": 1}
+
+    def all_reduce(t, op):
+        assert op == torch.distributed.ReduceOp.MIN
+        t.copy_(torch.minimum(t, torch.tensor(other["first"])))
+
+    monkeypatch.setattr(torch.distributed, "all_reduce", all_reduce)
+    check = FiniteLossCheck(100)
+    for it, v in enumerate([1.0, 2.0, 3.0, float("nan")]):
+        check.update(torch.tensor(v), it)
+    with pytest.raises(RuntimeError, match=r"non-finite loss at iteration 1 \(on another process\)"):
+        check.check()
+    other["first"] = 2**63 - 1  # the other process saw none ("never")
+    with pytest.raises(RuntimeError, match=r"non-finite loss at iteration 3 \(nan\)"):
+        check.check()
+    quiet = FiniteLossCheck(100)
+    quiet.update(torch.tensor(1.0), 0)
+    quiet.check()  # nobody saw one
+
+
 def test_the_finite_loss_check_is_quiet_on_finite_losses():
     check = FiniteLossCheck(2)
     for it in range(6):
