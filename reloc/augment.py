@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from torch.nn import functional as F
 from torchvision.transforms.v2 import functional as TF
 
+from reloc.posemodel import resize_shorter_edge, resized_size
 from reloc.runtime import to_device
 
 __all__ = ["AugmentParams", "REFERENCE_ATOL", "augment_batch", "augment_batch_reference", "draw_params"]
@@ -91,7 +91,7 @@ def augment_batch(
     On a CPU the images go through in blocks of :data:`BLOCK_BYTES` of crops, on a GPU as one block.
     Without a resize, only the crops are converted to float."""
     B, h, w = _layout(images)
-    size = _resized_size(h, w, resize_shorter)
+    size = resized_size(h, w, resize_shorter)
     p = draw_params(generator, B, *size, image_size)
     device, S = torch.device(device), image_size
     block = max(1, BLOCK_BYTES // (3 * S * S * 4)) if device.type == "cpu" else B
@@ -162,22 +162,10 @@ def _to_float(images, device: torch.device) -> torch.Tensor:
     return to_device(images, device).to(torch.float32)
 
 
-def _resized_size(height: int, width: int, resize_shorter: int) -> tuple[int, int]:
-    """(H', W') of an (H, W) image scaled so that its shorter side is ``resize_shorter`` (unchanged if it is)."""
-    if min(height, width) == resize_shorter:
-        return height, width
-    s = resize_shorter / min(height, width)
-    return max(resize_shorter, round(height * s)), max(resize_shorter, round(width * s))
-
-
 def _resized(images, resize_shorter: int, device: torch.device) -> torch.Tensor:
-    """float (B, 3, H', W') in [0, 1] on ``device``, min(H', W') = ``resize_shorter`` (bilinear, antialiased)."""
-    _, h, w = _layout(images)
-    x = _to_float(images, device)
-    size = _resized_size(h, w, resize_shorter)
-    if size != (h, w):
-        x = F.interpolate(x, size=size, mode="bilinear", align_corners=False, antialias=True)
-    return x
+    """Checked images (:func:`_layout`) -> float (B, 3, H', W') in [0, 1] on ``device``, min(H', W') =
+    ``resize_shorter`` (:func:`reloc.posemodel.resize_shorter_edge`)."""
+    return resize_shorter_edge(_to_float(images, device), resize_shorter)
 
 
 def _blur(x: torch.Tensor, sigma: torch.Tensor, kernel_size: torch.Tensor) -> torch.Tensor:

@@ -33,7 +33,7 @@ from reloc.geometry import check_world_from_cam, make_pose, matrix_to_rotation_6
 from reloc.normalization import TranslationNormalizer
 from reloc.runtime import extract_features, to_device
 
-__all__ = ["PoseModel", "prepare_images", "check_images"]
+__all__ = ["PoseModel", "prepare_images", "check_images", "resize_shorter_edge", "resized_size"]
 
 
 def check_images(images: Any, name: str = "images") -> int:
@@ -45,6 +45,22 @@ def check_images(images: Any, name: str = "images") -> int:
     if len(images) == 0:
         raise ValueError(f"got 0 {name}")
     return len(images)
+
+
+def resized_size(height: int, width: int, shorter: int) -> tuple[int, int]:
+    """(H', W') of an (H, W) image whose shorter edge is scaled to ``shorter``, the aspect ratio kept
+    (rounded; an image whose shorter edge is already ``shorter`` keeps its size)."""
+    s = shorter / min(height, width)
+    return max(shorter, round(height * s)), max(shorter, round(width * s))
+
+
+def resize_shorter_edge(x: torch.Tensor, shorter: int) -> torch.Tensor:
+    """float (B, C, H, W) -> (B, C, H', W') with (H', W') = :func:`resized_size`: bilinear, antialiased
+    (METHOD.md §6, the training and the test-time pipelines); returned as is when it already fits."""
+    h, w = x.shape[-2:]
+    if min(h, w) == shorter:
+        return x
+    return F.interpolate(x, size=resized_size(h, w, shorter), mode="bilinear", align_corners=False, antialias=True)
 
 
 def prepare_images(images: Any, image_size: int, resize_shorter: int, device: torch.device) -> torch.Tensor:
@@ -73,12 +89,7 @@ def prepare_images(images: Any, image_size: int, resize_shorter: int, device: to
             raise ValueError("images contain NaN or inf")
     else:
         raise TypeError(f"images must be uint8 or floating point, got dtype {images.dtype}")
-    h, w = x.shape[-2:]
-    if min(h, w) != resize_shorter:
-        s = resize_shorter / min(h, w)
-        x = F.interpolate(
-            x, size=(max(1, round(h * s)), max(1, round(w * s))), mode="bilinear", align_corners=False, antialias=True
-        )
+    x = resize_shorter_edge(x, resize_shorter)
     h, w = x.shape[-2:]
     if (h, w) != (image_size, image_size):
         top, left = (h - image_size) // 2, (w - image_size) // 2

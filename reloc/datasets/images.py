@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from reloc.posemodel import prepare_images
+from reloc.posemodel import prepare_images, resized_size
 
 __all__ = ["read_image", "fit_square", "fit_square_intrinsics", "check_intrinsics"]
 
@@ -55,11 +55,6 @@ def fit_square(image: np.ndarray, size: int) -> np.ndarray:
     return (x[0].permute(1, 2, 0) * 255.0).round().clamp(0, 255).to(torch.uint8).numpy()
 
 
-def _resized_shape(h: int, w: int, size: int) -> tuple[int, int]:
-    s = size / min(h, w)
-    return max(1, round(h * s)), max(1, round(w * s))  # as reloc.posemodel.prepare_images
-
-
 def fit_square_intrinsics(K: np.ndarray, image_hw: tuple[int, int], size: int) -> np.ndarray:
     """The camera matrix (3, 3) of an (H, W) image after :func:`fit_square` to ``size``.
 
@@ -68,7 +63,7 @@ def fit_square_intrinsics(K: np.ndarray, image_hw: tuple[int, int], size: int) -
     h, w = image_hw
     if (h, w) == (size, size):
         return np.array(K, dtype=np.float64)
-    nh, nw = _resized_shape(h, w, size)
+    nh, nw = resized_size(h, w, size)  # as fit_square resizes
     sx, sy = nw / w, nh / h
     top, left = (nh - size) // 2, (nw - size) // 2
     out = np.array(K, dtype=np.float64)

@@ -6,7 +6,7 @@ import torch
 
 from reloc import CVAE, ModelConfig, get_preset
 from reloc.geometry import se3_exp
-from reloc.posemodel import check_images, prepare_images
+from reloc.posemodel import check_images, prepare_images, resize_shorter_edge, resized_size
 from reloc.regressor import PoseRegressor
 
 
@@ -67,3 +67,20 @@ def test_a_frozen_backbone_can_be_shared_and_only_a_frozen_one():
     assert b.backbone is a.backbone
     with pytest.raises(ValueError, match="only a frozen backbone can be shared"):
         CVAE(cfg.replace(freeze_backbone=False), backbone=a.backbone)
+
+
+@pytest.mark.parametrize(
+    "hw,shorter,want",
+    [
+        ((256, 341), 256, (256, 341)),
+        ((480, 640), 256, (256, 341)),
+        ((640, 480), 244, (325, 244)),
+        ((37, 37), 32, (32, 32)),
+    ],
+)
+def test_resized_size_scales_the_shorter_edge_and_keeps_the_aspect(hw, shorter, want):
+    """The one rule for the training augmentation, the test-time pipeline and fit_square's intrinsics."""
+    assert resized_size(*hw, shorter) == want
+    x = torch.rand(1, 3, *hw)
+    assert tuple(resize_shorter_edge(x, shorter).shape[-2:]) == want
+    assert resize_shorter_edge(x, hw[0] if hw[0] <= hw[1] else hw[1]) is x  # already fits: unchanged
