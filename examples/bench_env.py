@@ -20,8 +20,8 @@ achieved GFLOP/s of the backbone and of the CVAE scoring (FLOPs counted by
 of 2048^3 and 1024^3 GEMMs on the same threads), and the backbone's ms per image at batch 32 and 1 as
 trained and after each step of the env's inference twin (BatchNorm folded, activations inside the
 convolutions, high-resolution layers in blocks of images). Every configuration runs ``--repeats`` times in
-interleaved rounds; a row reports the median round and the range. The ratios of the last table
-compare rows of this run only.
+interleaved rounds; a row reports the median round (of an even count, the lower middle one) and the
+range. The ratios of the last table compare rows of this run only.
 """
 
 from __future__ import annotations
@@ -314,7 +314,7 @@ def _chunking(r: dict) -> str:
 def markdown(rows: list[dict], eff: dict, threads: int, paired: dict | None = None) -> str:
     lines = [
         f"CVAEReloc-v0, N = M = {N}, {threads} intra-op thread(s) in the main process, {os.cpu_count()} cores; "
-        "env-steps/s: median of the interleaved rounds (range)",
+        "env-steps/s: the median round of the interleaved rounds (of an even count, the lower middle one; range)",
         "",
         "| size | mode | K | chunks | backbone | renderer | env-steps/s | CPU ms / env-step | cores busy "
         "| render | backbone | scoring | rest |",

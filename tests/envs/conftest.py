@@ -30,6 +30,12 @@ def _gl_or_skip():
 
 
 @pytest.fixture(scope="session")
+def gl():
+    """Skip where off-screen GL is unavailable."""
+    _gl_or_skip()
+
+
+@pytest.fixture(scope="session")
 def tiny_checkpoint(tmp_path_factory):
     """A small, quickly trained CVAE on 32 px corridor views (not the bundled one): API tests."""
     _gl_or_skip()

@@ -1,12 +1,17 @@
 """The batched vector env: Gymnasium's vector contract, and env i == a single env seeded the same way.
 
-Tolerance: the batched backbone and GEMMs round differently from batches of one (measured: features
-differ by ~2.5e-5, observations and uncertainties by <= 2e-4 after a dozen steps), so floats are
-compared with an absolute tolerance of FLOAT_ATOL; poses, flags and everything discrete exactly.
+Tolerance: the batched backbone and GEMMs round differently from batches of one, so floats are compared
+as |a - b| <= atol + rtol * |b|; poses, flags and everything discrete exactly.
+- The tiny checkpoint (measured: features differ by ~2.5e-5, observations and uncertainties by <= 2e-4
+  after a dozen steps): atol = FLOAT_ATOL, rtol = 0.
+- The bundled model (EfficientNet-Lite0, 128 px, N = M = 32): also rtol = FLOAT_RTOL. Its scores are
+  means of log-likelihoods that reach -1e11 for far-off samples, so a rounding difference in a feature
+  moves an uncertainty of 47 nats by up to 0.3 (measured, 7e-3 relative; the median view by 1e-6).
 """
 
 import multiprocessing
 import os
+import re
 import threading
 
 import gymnasium as gym
@@ -19,33 +24,35 @@ from gymnasium.vector.utils import batch_space
 import envs  # noqa: F401  (registers CVAEReloc-v0)
 import envs.core as core_module
 from envs.cvae_reloc import CVAERelocEnv
+from envs.setup import bundled_checkpoint_path
 from envs.vector import CVAERelocVectorEnv
 
 FLOAT_ATOL = 5e-3
+FLOAT_RTOL = 2e-2
 EXACT_KEYS = {"world_from_cam", "collision", "success", "light_scale", "distance_to_map_m", "distance_to_map_deg"}
 
 
-def assert_batches_match(a, b, where: str, atol: float = FLOAT_ATOL) -> None:
+def assert_batches_match(a, b, where: str, atol: float = FLOAT_ATOL, rtol: float = 0.0) -> None:
     """Two batched observations or infos agree: exactly for EXACT_KEYS, masks and non-floats; floats to
-    ``atol`` (0: bit for bit)."""
+    ``atol + rtol * |b|`` (both 0: bit for bit)."""
     assert set(a) == set(b), (where, sorted(set(a) ^ set(b)))
     for key in a:
         x, y = a[key], b[key]
         if isinstance(x, dict):
-            assert_batches_match(x, y, f"{where}/{key}", atol)
+            assert_batches_match(x, y, f"{where}/{key}", atol, rtol)
         elif isinstance(x, np.ndarray) and x.dtype == object:
             for i, (u, v) in enumerate(zip(x, y)):
                 if u is None or v is None:
                     assert u is None and v is None, (where, key, i)
                 else:
-                    assert_batches_match(u, v, f"{where}/{key}[{i}]", atol)
+                    assert_batches_match(u, v, f"{where}/{key}[{i}]", atol, rtol)
         else:
             x, y = np.asarray(x), np.asarray(y)
             assert x.shape == y.shape and x.dtype == y.dtype, (where, key, x.shape, y.shape, x.dtype, y.dtype)
-            if key in EXACT_KEYS or key.startswith("_") or x.dtype.kind not in "f" or atol == 0:
+            if key in EXACT_KEYS or key.startswith("_") or x.dtype.kind not in "f" or atol == rtol == 0:
                 np.testing.assert_array_equal(x, y, err_msg=f"{where}: {key}")
             else:
-                np.testing.assert_allclose(x, y, rtol=0, atol=atol, err_msg=f"{where}: {key}")
+                np.testing.assert_allclose(x, y, rtol=rtol, atol=atol, err_msg=f"{where}: {key}")
 
 
 @pytest.fixture
@@ -105,6 +112,81 @@ def test_env_i_equals_a_sync_vector_env_of_single_envs(vec_kwargs, mode):
     assert ended >= K  # episodes ended and were reset
     sync.close()
     vec.close()
+
+
+def _step_both(a, b, actions, where: str, atol: float = FLOAT_ATOL, rtol: float = 0.0) -> np.ndarray:
+    """Step two vector envs with the same actions, check that they agree, return the ended envs."""
+    ra, rb = a.step(actions), b.step(actions)
+    assert_batches_match(ra[0], rb[0], f"{where} obs", atol, rtol)
+    assert_batches_match(ra[4], rb[4], f"{where} info", atol, rtol)
+    np.testing.assert_allclose(ra[1], rb[1], rtol=rtol, atol=atol, err_msg=f"{where} reward")
+    np.testing.assert_array_equal(ra[2], rb[2], err_msg=f"{where} terminated")
+    np.testing.assert_array_equal(ra[3], rb[3], err_msg=f"{where} truncated")
+    return ra[2] | ra[3]
+
+
+@pytest.mark.skipif(not bundled_checkpoint_path().exists(), reason="bundled checkpoint missing")
+def test_the_bundled_model_batched_equals_single_envs(gl):
+    """The model and the settings that are benchmarked (the bundled EfficientNet-Lite0 model, 128 px,
+    N = M = 32), at K = 6: the backbone's fused-activation kernel (from 4 images on) and its blocks of
+    5 images with a remainder of 1, which the tiny checkpoint's 3 envs do not reach. Episodes of 5
+    steps, so the autoreset is stepped too."""
+    K, kw = 6, {"n_samples": 32, "m_samples": 32, "max_episode_steps": 5}
+    sync = gym.make_vec("CVAEReloc-v0", num_envs=K, vectorization_mode="sync", **kw)
+    vec = gym.make_vec("CVAEReloc-v0", num_envs=K, vectorization_mode="vector_entry_point", **kw)
+    try:
+        oa, ia = sync.reset(seed=3)
+        ob, ib = vec.reset(seed=3)
+        assert_batches_match(oa, ob, "reset obs", FLOAT_ATOL, FLOAT_RTOL)
+        assert_batches_match(ia, ib, "reset info", FLOAT_ATOL, FLOAT_RTOL)
+        rng = np.random.default_rng(0)
+        ended = sum(
+            int(_step_both(sync, vec, rng.integers(0, 8, K), f"step {t}", FLOAT_ATOL, FLOAT_RTOL).sum())
+            for t in range(8)
+        )
+        assert ended >= K
+    finally:
+        sync.close()
+        vec.close()
+
+
+def test_disabled_autoreset_asks_for_a_masked_reset_and_then_equals_sync(vec_kwargs):
+    """AutoresetMode.DISABLED: stepping an ended env is refused with the envs named; a reset with
+    ``reset_mask`` restarts only those, and env i still equals Gymnasium's SyncVectorEnv in that mode."""
+    K, mode = 3, AutoresetMode.DISABLED
+    sync = gym.make_vec(
+        "CVAEReloc-v0", num_envs=K, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, **vec_kwargs
+    )
+    vec = gym.make_vec(
+        "CVAEReloc-v0", num_envs=K, vectorization_mode="vector_entry_point", autoreset_mode=mode, **vec_kwargs
+    )
+    try:
+        assert vec.metadata["autoreset_mode"] == mode
+        oa, ia = sync.reset(seed=21)
+        ob, ib = vec.reset(seed=21)
+        assert_batches_match(oa, ob, "reset obs")
+        rng = np.random.default_rng(1)
+        partial = 0
+        for t in range(10):
+            done = _step_both(sync, vec, rng.integers(0, 8, K), f"step {t}")
+            if t == 1:  # env 0 restarts early, so the episodes end at different steps
+                done = np.array([True, False, False])
+            elif done.any():
+                with pytest.raises(
+                    RuntimeError, match=re.escape(f"envs {np.flatnonzero(done).tolist()} ended: reset them")
+                ):
+                    vec.step(rng.integers(0, 8, K))  # refused before anything moves
+            if done.any():
+                oa, ia = sync.reset(options={"reset_mask": done.copy()})
+                ob, ib = vec.reset(options={"reset_mask": done.copy()})
+                assert_batches_match(oa, ob, f"masked reset {t} obs")
+                assert_batches_match(ia, ib, f"masked reset {t} info")
+                np.testing.assert_array_equal(ib["_world_from_cam"], done)
+                partial += int(not done.all())
+        assert partial >= 3
+    finally:
+        sync.close()
+        vec.close()
 
 
 def test_inference_threads_split_the_batch_and_give_the_same_numbers(vec_kwargs):
