@@ -55,6 +55,17 @@ def assert_batches_match(a, b, where: str, atol: float = FLOAT_ATOL, rtol: float
                 np.testing.assert_allclose(x, y, rtol=rtol, atol=atol, err_msg=f"{where}: {key}")
 
 
+def _step_both(a, b, actions, where: str, atol: float = FLOAT_ATOL, rtol: float = 0.0) -> np.ndarray:
+    """Step two vector envs with the same actions, check that they agree, return the ended envs."""
+    ra, rb = a.step(actions), b.step(actions)
+    assert_batches_match(ra[0], rb[0], f"{where} obs", atol, rtol)
+    assert_batches_match(ra[4], rb[4], f"{where} info", atol, rtol)
+    np.testing.assert_allclose(ra[1], rb[1], rtol=rtol, atol=atol, err_msg=f"{where} reward")
+    np.testing.assert_array_equal(ra[2], rb[2], err_msg=f"{where} terminated")
+    np.testing.assert_array_equal(ra[3], rb[3], err_msg=f"{where} truncated")
+    return ra[2] | ra[3]
+
+
 @pytest.fixture
 def vec_kwargs(tiny_kwargs):
     return {**tiny_kwargs, "max_episode_steps": 4}
@@ -99,30 +110,10 @@ def test_env_i_equals_a_sync_vector_env_of_single_envs(vec_kwargs, mode):
     assert_batches_match(oa, ob, "reset obs")
     assert_batches_match(ia, ib, "reset info")
     rng = np.random.default_rng(0)
-    ended = 0
-    for t in range(11):
-        actions = rng.integers(0, 8, K)
-        ra, rb = sync.step(actions), vec.step(actions)
-        assert_batches_match(ra[0], rb[0], f"step {t} obs")
-        assert_batches_match(ra[4], rb[4], f"step {t} info")
-        np.testing.assert_allclose(ra[1], rb[1], rtol=0, atol=FLOAT_ATOL)
-        np.testing.assert_array_equal(ra[2], rb[2])
-        np.testing.assert_array_equal(ra[3], rb[3])
-        ended += int((ra[2] | ra[3]).sum())
+    ended = sum(int(_step_both(sync, vec, rng.integers(0, 8, K), f"step {t}").sum()) for t in range(11))
     assert ended >= K  # episodes ended and were reset
     sync.close()
     vec.close()
-
-
-def _step_both(a, b, actions, where: str, atol: float = FLOAT_ATOL, rtol: float = 0.0) -> np.ndarray:
-    """Step two vector envs with the same actions, check that they agree, return the ended envs."""
-    ra, rb = a.step(actions), b.step(actions)
-    assert_batches_match(ra[0], rb[0], f"{where} obs", atol, rtol)
-    assert_batches_match(ra[4], rb[4], f"{where} info", atol, rtol)
-    np.testing.assert_allclose(ra[1], rb[1], rtol=rtol, atol=atol, err_msg=f"{where} reward")
-    np.testing.assert_array_equal(ra[2], rb[2], err_msg=f"{where} terminated")
-    np.testing.assert_array_equal(ra[3], rb[3], err_msg=f"{where} truncated")
-    return ra[2] | ra[3]
 
 
 @pytest.mark.skipif(not bundled_checkpoint_path().exists(), reason="bundled checkpoint missing")
@@ -166,24 +157,27 @@ def test_disabled_autoreset_asks_for_a_masked_reset_and_then_equals_sync(vec_kwa
         ob, ib = vec.reset(seed=21)
         assert_batches_match(oa, ob, "reset obs")
         rng = np.random.default_rng(1)
+
+        def masked_reset(mask: np.ndarray, where: str) -> None:
+            oa, ia = sync.reset(options={"reset_mask": mask.copy()})
+            ob, ib = vec.reset(options={"reset_mask": mask.copy()})
+            assert_batches_match(oa, ob, f"{where} obs")
+            assert_batches_match(ia, ib, f"{where} info")
+            np.testing.assert_array_equal(ib["_world_from_cam"], mask)
+
         partial = 0
         for t in range(10):
-            done = _step_both(sync, vec, rng.integers(0, 8, K), f"step {t}")
             if t == 1:  # env 0 restarts early, so the episodes end at different steps
-                done = np.array([True, False, False])
-            elif done.any():
+                masked_reset(np.array([True, False, False]), "early reset")
+            done = _step_both(sync, vec, rng.integers(0, 8, K), f"step {t}")
+            if done.any():
                 with pytest.raises(
                     RuntimeError, match=re.escape(f"envs {np.flatnonzero(done).tolist()} ended: reset them")
                 ):
                     vec.step(rng.integers(0, 8, K))  # refused before anything moves
-            if done.any():
-                oa, ia = sync.reset(options={"reset_mask": done.copy()})
-                ob, ib = vec.reset(options={"reset_mask": done.copy()})
-                assert_batches_match(oa, ob, f"masked reset {t} obs")
-                assert_batches_match(ia, ib, f"masked reset {t} info")
-                np.testing.assert_array_equal(ib["_world_from_cam"], done)
+                masked_reset(done, f"masked reset {t}")
                 partial += int(not done.all())
-        assert partial >= 3
+        assert partial >= 3  # envs ended apart from the others (4 when no episode terminates early)
     finally:
         sync.close()
         vec.close()
