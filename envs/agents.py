@@ -15,6 +15,10 @@ per-episode state is reset (SB3 passes the same flag to recurrent policies). A b
 |---|---|---|
 | ``random`` | nothing | uniform actions (``Discrete``: each action equally likely; ``Box``: uniform in the box) |
 | ``uncertainty_seeking`` | ``obs["uncertainty"]`` only (no ground truth) | keep an action while the uncertainty does not rise; when it rises, undo the action (its inverse), then pick a new random action |
+| ``oracle`` (:class:`OracleAgent`) | the env's true camera poses (ground truth) | greedy on the distance to the mapped trajectory; on the map, walks along it |
+
+The oracle is the task's ceiling, not a method: it reads the true poses from the env it is given
+(``OracleAgent(env)``), so it is built from an env rather than from an action space.
 """
 
 from __future__ import annotations
@@ -25,9 +29,19 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from .actions import DISCRETE_MOTIONS
+from synth_scenes import distance_to_trajectory, pose_from_xyz_yaw_pitch
 
-__all__ = ["RandomAgent", "UncertaintySeekingAgent", "AGENTS", "make_agent", "INVERSE_ACTION"]
+from .actions import DISCRETE_MOTIONS, CameraSteps, apply_motion
+
+__all__ = [
+    "RandomAgent",
+    "UncertaintySeekingAgent",
+    "OracleAgent",
+    "steps_off_map",
+    "AGENTS",
+    "make_agent",
+    "INVERSE_ACTION",
+]
 
 INVERSE_ACTION = np.array([int(np.flatnonzero((DISCRETE_MOTIONS == -m).all(1))[0]) for m in DISCRETE_MOTIONS])
 """(8,): the discrete action whose motion undoes action i (forward <-> backward, turn left <-> right, ...)."""
@@ -130,8 +144,71 @@ class UncertaintySeekingAgent:
         return (int(out[0]) if out.ndim == 1 else out[0]), None
 
 
+def steps_off_map(world_from_cam: np.ndarray, mapped: np.ndarray, steps: CameraSteps) -> np.ndarray:
+    """Distance of poses (k, 4, 4) to the mapped poses (M, 4, 4) in steps: ``d_m / move_m + d_rad / turn_rad``
+    (:func:`synth_scenes.distance_to_trajectory`). -> (k,); below 0.5 is within half a step of the map."""
+    d_m, d_deg = distance_to_trajectory(world_from_cam, mapped)
+    return d_m / steps.move_m + np.radians(d_deg) / steps.turn_rad
+
+
+class OracleAgent:
+    """Greedy on the ground-truth distance to the mapped trajectory: the task's ceiling (it cheats by design).
+
+    ``env``: a ``CVAEReloc-v0`` env (single, any wrapper) or a :class:`~envs.vector.CVAERelocVectorEnv` with
+    ``Discrete(8)`` actions; the oracle reads its cameras' true poses. Per camera and step, every action's
+    next pose is simulated with the env's own motion model (:func:`envs.actions.apply_motion`, collisions
+    included, no rendering) and scored by its distance to the map in steps: ``d_m / move_step +
+    d_deg / turn_step_deg`` (:func:`synth_scenes.distance_to_trajectory`). The oracle plays the action that
+    lowers that distance most. Where none lowers it, the camera is on the map: it walks along the map
+    (forward, or backward after a collision or a step off the map of more than half a step), so the view
+    changes until the estimate is confident and correct. Deterministic; ``seed`` is accepted for the
+    :func:`make_agent` signature and unused.
+    """
+
+    def __init__(self, env: Any, seed: int | None = None) -> None:
+        core = getattr(getattr(env, "unwrapped", env), "core", None)
+        if core is None or not hasattr(core, "world_from_cam"):
+            raise ValueError(f"OracleAgent needs a CVAEReloc-v0 env (single or vector), got {type(env).__name__}")
+        if core.cfg.continuous:
+            raise ValueError("OracleAgent needs the discrete env (continuous=False)")
+        self.core = core
+        self.direction = np.zeros(0, dtype=np.int64)  # (K,): the along-map action of each camera (0 fwd, 1 back)
+
+    def _cost(self, world_from_cam: np.ndarray) -> np.ndarray:
+        return steps_off_map(world_from_cam, self.core.mapped_reference, self.core.steps)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True) -> tuple[Any, None]:
+        """-> (actions (K,), None) for the env's K cameras (one int for a single env)."""
+        core = self.core
+        k, batched = _batch_size(obs)
+        if k != core.num_envs:
+            raise ValueError(f"OracleAgent: obs has {k} cameras, its env {core.num_envs}")
+        starts = _starts(episode_start, k)
+        if len(self.direction) != k:
+            self.direction = np.zeros(k, dtype=np.int64)
+        self.direction[starts] = 0
+        idx = np.arange(k)
+        now = self._cost(core.world_from_cam(idx))  # (K,)
+        A = len(DISCRETE_MOTIONS)
+        pos, yaw, pitch = np.repeat(core.position, A, 0), np.repeat(core.yaw, A), np.repeat(core.pitch, A)
+        motions = np.tile(DISCRETE_MOTIONS, (k, 1))
+        pos, yaw, pitch, blocked = apply_motion(pos, yaw, pitch, motions, core.steps, core.scene.free_space_contains)
+        roll = np.repeat(core.roll, A)
+        poses = np.stack([pose_from_xyz_yaw_pitch(*pos[j], yaw[j], pitch[j], roll[j]) for j in range(k * A)])
+        cost = self._cost(poses).reshape(k, A)
+        blocked = blocked.reshape(k, A)
+        best = cost.argmin(1)
+        improves = cost[idx, best] < now - 1e-9
+        along = self.direction.copy()
+        off = blocked[idx, along] | (cost[idx, along] > now + 0.5)
+        self.direction[off] = 1 - self.direction[off]
+        along = np.where(off, self.direction, along)
+        actions = np.where(improves, best, along).astype(np.int64)
+        return (actions if batched else int(actions[0])), None
+
+
 AGENTS: dict[str, Callable[..., Any]] = {"random": RandomAgent, "uncertainty_seeking": UncertaintySeekingAgent}
-"""The baseline agents by name: ``AGENTS[name](action_space, seed=...)``."""
+"""The baseline agents by name: ``AGENTS[name](action_space, seed=...)`` (the oracle: :class:`OracleAgent`)."""
 
 
 def make_agent(name: str, action_space: spaces.Space, seed: int | None = None):

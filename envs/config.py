@@ -75,10 +75,11 @@ class EnvConfig:
     start: str = "ood"
     start_families: tuple[str, ...] | None = None
     move_step: float = 0.25
-    turn_step_deg: float = 15.0
-    pitch_step_deg: float = 10.0
-    success_t_m: float = 0.5
-    success_r_deg: float = 10.0
+    turn_step_deg: float = 5.0
+    pitch_step_deg: float = 5.0
+    success_t_m: float | None = None
+    success_r_deg: float | None = None
+    success_quantile: float = 0.9
     confident_uncertainty: float | None = None
     uncertainty_gain: float = 0.1
     step_cost: float = 0.01
@@ -130,8 +131,11 @@ class EnvConfig:
         s(self, "move_step", _real("move_step", self.move_step, lo=0.0, hi=10.0, lo_open=True))
         s(self, "turn_step_deg", _real("turn_step_deg", self.turn_step_deg, lo=0.0, hi=180.0, lo_open=True))
         s(self, "pitch_step_deg", _real("pitch_step_deg", self.pitch_step_deg, lo=0.0, hi=90.0, lo_open=True))
-        s(self, "success_t_m", _real("success_t_m", self.success_t_m, lo=0.0, lo_open=True))
-        s(self, "success_r_deg", _real("success_r_deg", self.success_r_deg, lo=0.0, hi=180.0, lo_open=True))
+        if self.success_t_m is not None:
+            s(self, "success_t_m", _real("success_t_m", self.success_t_m, lo=0.0, lo_open=True))
+        if self.success_r_deg is not None:
+            s(self, "success_r_deg", _real("success_r_deg", self.success_r_deg, lo=0.0, hi=180.0, lo_open=True))
+        s(self, "success_quantile", _real("success_quantile", self.success_quantile, lo=0.0, hi=1.0, lo_open=True))
         if self.confident_uncertainty is not None:
             v = self.confident_uncertainty
             if not _is_real(v) or math.isnan(float(v)):

@@ -43,6 +43,7 @@ import torch
 
 from reloc.backbones import backbone_fingerprint
 from synth_scenes import distance_to_trajectory, get_renderer, make_scene, pose_from_xyz_yaw_pitch
+from synth_scenes.image_ood import RenderConditions, as_conditions
 
 from .actions import CameraSteps, action_space, apply_motion
 from .config import EnvConfig
@@ -55,9 +56,14 @@ from .workers import ProcessWorkers
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["RelocCore", "PHASES"]
+__all__ = ["RelocCore", "PHASES", "CALIBRATION_VIEWS"]
 
 PHASES = ("render", "backbone", "scoring")
+
+CALIBRATION_VIEWS = 64
+CALIBRATION_SEED = 20_261_224
+"""Held-out mapped views (and the seed that draws them) on which the env calibrates, at the first need, what the
+checkpoint does on the map: a non-default source's confident level and the derived success thresholds."""
 """The parts of a step that :attr:`RelocCore.timings` accumulates (seconds) when it is not None; the rest
 of a step's wall time (actions, motion, pose errors, distances, Python) is whatever they leave."""
 
@@ -143,6 +149,7 @@ class RelocCore:
         self.position = np.zeros((K, 3))
         self.yaw, self.pitch, self.roll = np.zeros(K), np.zeros(K), np.zeros(K)
         self.light_scale = np.ones(K)
+        self.conditions = np.array([RenderConditions()] * K, dtype=object)  # light scale + image effect per camera
         self.previous_uncertainty = np.zeros(K)
         self.generators: list[torch.Generator | None] = [None] * K
         self.observed = np.zeros(K, dtype=bool)
@@ -153,7 +160,7 @@ class RelocCore:
         self._last_info: dict[str, np.ndarray] = {}
         self._renderer = None  # created at the first frame: AsyncVectorEnv builds throwaway envs in the parent
         self.timings: dict[str, float] | None = None  # set to {} to accumulate the PHASES (benchmarks)
-        self._confident_raw: float | None = None  # a non-default source's reference, at the first need
+        self._calibration: dict[str, np.ndarray] | None = None  # mapped views' numbers, at the first need
         self.closed = False
 
     @property
@@ -181,6 +188,7 @@ class RelocCore:
         s: Start = draw_start(spec, self.scene, self.mapped_reference, rng)
         self.position[i], self.yaw[i], self.pitch[i], self.roll[i] = s.position, s.yaw, s.pitch, s.roll
         self.light_scale[i] = s.light_scale
+        self.conditions[i] = s.conditions
 
     def move(self, idx: np.ndarray, motions: np.ndarray) -> np.ndarray:
         """Apply motions (k, 4) to cameras ``idx``. -> collision (k,) bool (a refused translation)."""
@@ -214,7 +222,7 @@ class RelocCore:
         """
         idx = np.asarray(idx, dtype=np.int64)
         T = self.world_from_cam(idx)
-        light = self.light_scale[idx].copy()
+        light = self.conditions[idx].copy()  # RenderConditions (k,): what the views render with
         generators = [self.generators[i] for i in idx]
         bounds = np.linspace(0, len(idx), min(self.chunks, len(idx)) + 1).round().astype(int)
         chunks = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
@@ -259,13 +267,11 @@ class RelocCore:
             "epistemic_score": score,
             "uncertainty": uncertainty,
             "uncertainty_raw": raw,
-            "light_scale": light,
+            "light_scale": self.light_scale[idx].copy(),
         }
-        info["success"] = (
-            (info["t_err_m"] < cfg.success_t_m)
-            & (info["r_err_deg"] < cfg.success_r_deg)
-            & (raw < self.confident_uncertainty)
-        )
+        t_m, r_deg = self.success_thresholds
+        info["confident"] = raw < self.confident_uncertainty
+        info["success"] = (info["t_err_m"] < t_m) & (info["r_err_deg"] < r_deg) & info["confident"]
         self._remember(idx, images, samples, log_lik, info)
         return obs, info
 
@@ -299,7 +305,7 @@ class RelocCore:
     def _render(self, world_from_cam: np.ndarray, light_scale: np.ndarray) -> tuple[np.ndarray, float]:
         """The k views (k, H, W, 3) uint8 in one ``render_many`` call (one light scale per view). -> (views, seconds)."""
         t0 = time.perf_counter()
-        images = self.renderer.render_many(self.scene, world_from_cam, light_scale=np.asarray(light_scale, dtype=float))
+        images = self.renderer.render_many(self.scene, world_from_cam, conditions=as_conditions(light_scale))
         return images, time.perf_counter() - t0
 
     def _inference_pool(self) -> ThreadPoolExecutor:
@@ -391,19 +397,50 @@ class RelocCore:
         return score, raw, samples, log_lik
 
     @property
+    def mapped_calibration(self) -> dict[str, np.ndarray]:
+        """The checkpoint's own numbers on :data:`CALIBRATION_VIEWS` held-out mapped views (the views a
+        ``"mapped"`` start draws: ``Scene.test_poses`` with a fixed seed), computed at the first need (fixed
+        generators), then kept: ``raw`` (the source's raw uncertainty), ``t_err_m`` and ``r_err_deg`` of the
+        point estimate (k,)."""
+        if self._calibration is None:
+            T = self.scene.test_poses(CALIBRATION_VIEWS, np.random.default_rng(CALIBRATION_SEED))
+            gens = [torch.Generator().manual_seed(10_000 + i) for i in range(len(T))]
+            chunk = self.infer_views(T, np.ones(len(T)), gens)
+            self._calibration = {
+                "raw": chunk.raw,
+                "t_err_m": chunk.info["t_err_m"].astype(np.float64),
+                "r_err_deg": chunk.info["r_err_deg"].astype(np.float64),
+            }
+        return self._calibration
+
+    @property
     def confident_uncertainty(self) -> float:
         """The raw uncertainty below which a view counts as confident (success needs it): ``cfg`` or the
         checkpoint's mapped 90th percentile for the paper's score; for another source, its 90th percentile
-        on 32 views evenly spaced along the mapped trajectory (computed at the first need, then kept)."""
+        on the :attr:`mapped_calibration` views."""
         if self.cfg.confident_uncertainty is not None or self.cfg.uncertainty == "score":
             return self.setup.confident_uncertainty
-        if self._confident_raw is None:
-            ref = self.mapped_reference
-            T = ref[np.linspace(0, len(ref) - 1, 32).round().astype(int)]
-            gens = [torch.Generator().manual_seed(10_000 + i) for i in range(len(T))]
-            chunk = self.infer_views(T, np.ones(len(T)), gens)
-            self._confident_raw = float(np.percentile(chunk.raw, 90))
-        return self._confident_raw
+        return float(np.percentile(self.mapped_calibration["raw"], 90))
+
+    @property
+    def success_thresholds(self) -> tuple[float, float]:
+        """(metres, degrees) within which the point estimate counts as correct: ``success_t_m`` /
+        ``success_r_deg`` where given, else the ``success_quantile`` of the checkpoint's own point-estimate
+        errors on the :attr:`mapped_calibration` views (the task asks for the accuracy the model has on the
+        map, not more)."""
+        cfg = self.cfg
+        q = 100.0 * cfg.success_quantile
+        t_m = (
+            cfg.success_t_m
+            if cfg.success_t_m is not None
+            else float(np.percentile(self.mapped_calibration["t_err_m"], q))
+        )
+        r_deg = (
+            cfg.success_r_deg
+            if cfg.success_r_deg is not None
+            else float(np.percentile(self.mapped_calibration["r_err_deg"], q))
+        )
+        return t_m, r_deg
 
     def _remember(self, idx, images, samples, log_lik, info) -> None:
         self._last_images[idx] = images

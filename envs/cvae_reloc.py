@@ -115,18 +115,27 @@ class CVAERelocEnv(gym.Env):
     plus ``success_bonus`` on success, where success = the point estimate (medoid of the samples) is
     within ``success_t_m`` / ``success_r_deg`` of the true pose **and** the raw u is below
     ``confident_uncertainty`` (calibrated on the mapped trajectory: stored in the bundled model for the
-    score; for another source its 90th percentile on 32 mapped views, computed at the first step). U is
+    score; for another source its 90th percentile on 64 held-out mapped views, computed at the first
+    step). Left at ``None``, the two error thresholds are derived the same way: the ``success_quantile``
+    (0.9) of the checkpoint's own point-estimate errors on those 64 mapped views
+    (:attr:`envs.core.RelocCore.success_thresholds`), so success asks for the accuracy the model has on
+    the map. (The bundled corridor repeats every 2 m and has no landmarks: its mapped errors are metres,
+    so success there means "as certain and as accurate as on the map", not centimetre relocalization.) U is
     the observed, symlog-transformed uncertainty, so the reward's drop U_prev - U is graded off the map
     too (the raw score spans -10 to 1e10 nats; a drop of the raw value was clipped to +-10 almost always).
     ``"uncertainty"``: only the uncertainty term and the step cost (no ground truth used).
+    ``"confident"``: the uncertainty term and the step cost, plus ``success_bonus`` and the end of the
+    episode when the raw u falls below ``confident_uncertainty`` (no ground truth used: the agent stops
+    when the model is as certain as on the map; whether it is then right is what success measures).
     ``"error"``: -(translation error in m of the point estimate) - step_cost, bonus on success.
 
     ## Starting State
 
     ``reset(seed=, options=)``; ``options`` may hold ``"start"`` (default: the ``start`` argument, itself
     ``"ood"`` by default; autoresets of vector envs use it too): ``"ood"`` (a random OOD
-    family of ``start_families``, by default those of kind ``offset`` of ``synth_scenes.OOD_FAMILIES``
-    — lateral, height, yaw, pitch — at a random non-zero level of the scene's default levels), ``"mapped"`` (a random pose of the mapped
+    family of ``start_families``, by default the ``offset`` families the actions can undo
+    (:data:`envs.starts.DEFAULT_START_FAMILIES`: lateral, yaw, pitch; no action moves the camera
+    vertically, so ``height`` is not among them) at a random non-zero level of the scene's default levels), ``"mapped"`` (a random pose of the mapped
     trajectory, jittered), ``"random"`` (uniform in free space, random heading); or ``"ood_family"``
     (any registered family: also ``light`` and ``unseen``) + ``"level"`` for a controlled start; or
     ``"world_from_cam"``: an explicit rigid 4x4 pose in free space. ``"light_scale"`` in (0, 1] dims
@@ -134,7 +143,8 @@ class CVAERelocEnv(gym.Env):
 
     ## Episode End
 
-    ``terminated`` on success (not for ``reward="uncertainty"``); truncated by the ``TimeLimit``
+    ``terminated`` on success (not for ``reward="uncertainty"``; for ``reward="confident"`` when the
+    model is confident); truncated by the ``TimeLimit``
     wrapper after ``max_episode_steps`` (100 as registered).
 
     ## Info
@@ -143,7 +153,8 @@ class CVAERelocEnv(gym.Env):
     ``closest_t_err_m`` / ``closest_r_err_deg`` of the closest sample; ``distance_to_map_m`` /
     ``distance_to_map_deg`` (to the nearest mapped pose); ``epistemic_score`` (the paper's score; NaN
     with ``uncertainty="cycle"``, which does not compute it); ``uncertainty`` (U, as observed);
-    ``uncertainty_raw`` (u, untransformed); ``light_scale``; ``collision``; ``success``.
+    ``uncertainty_raw`` (u, untransformed); ``light_scale``; ``collision``; ``confident`` (u below
+    ``confident_uncertainty``); ``success``.
 
     ## Rendering
 
@@ -153,7 +164,9 @@ class CVAERelocEnv(gym.Env):
     the true camera (white arrow) and the N pose samples (dots with heading ticks) coloured cyan
     (most likely) -> magenta (least likely) by the rank of their log-likelihood, and two text lines:
     uncertainty, distance to the map, point and closest-sample errors. ``render_mode="human"`` shows
-    the same frame in a pygame window (``pip install "cvae-reloc[human]"``); ``gymnasium.utils.play``
+    the same frame in a pygame window (``pip install "cvae-reloc[human]"``), opened at the first render;
+    without a screen it is drawn with SDL's dummy driver and not shown (:mod:`envs.human`), so that
+    ``gymnasium.utils.env_checker.check_env`` passes on a headless machine; ``gymnasium.utils.play``
     teleoperates it (``get_keys_to_action()``, ``examples/teleop.py``); ``RecordVideo`` writes it to
     mp4 (``pip install "cvae-reloc[video]"``).
 
@@ -162,7 +175,8 @@ class CVAERelocEnv(gym.Env):
     ``gym.make("CVAEReloc-v0", scene_family=None, scene_params=None, scene_seed=None,
     lighting=None, checkpoint=None, n_samples=32, m_samples=32, image_size=None,
     include_image=False, continuous=False, reward="confident_correct", start="ood",
-    start_families=None, move_step=0.25, turn_step_deg=15.0, pitch_step_deg=10.0, success_t_m=0.5, success_r_deg=10.0,
+    start_families=None, move_step=0.25, turn_step_deg=5.0, pitch_step_deg=5.0, success_t_m=None, success_r_deg=None,
+    success_quantile=0.9,
     confident_uncertainty=None, uncertainty_gain=0.1, step_cost=0.01, success_bonus=1.0,
     yfov_deg=None, device="cpu", torch_threads=None, inference_threads=None, inference_processes=None,
     fuse_backbone=True,

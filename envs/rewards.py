@@ -13,10 +13,12 @@ Built in:
 |---|---|---|---|
 | ``confident_correct`` | ``gain * clip(U_prev - U, -10, 10) - step_cost``, ``+ success_bonus`` on success | on success | yes (success) |
 | ``uncertainty`` | ``gain * clip(U_prev - U, -10, 10) - step_cost`` | never | no |
+| ``confident`` | ``gain * clip(U_prev - U, -10, 10) - step_cost``, ``+ success_bonus`` when confident | when confident | no |
 | ``error`` | ``-t_err_m - step_cost``, ``+ success_bonus`` on success | on success | yes |
 
 U is the observed uncertainty; success = the point estimate (medoid of the samples) is within
-``success_t_m`` / ``success_r_deg`` of the true pose and U < ``confident_uncertainty``.
+``success_t_m`` / ``success_r_deg`` of the true pose and u < ``confident_uncertainty``; confident =
+``info["confident"]``, u < ``confident_uncertainty`` (the raw uncertainty; no ground truth).
 """
 
 from __future__ import annotations
@@ -110,6 +112,14 @@ def confident_correct(step: StepOutcome, params: RewardParams) -> tuple[np.ndarr
 def uncertainty(step: StepOutcome, params: RewardParams) -> tuple[np.ndarray, np.ndarray]:
     """Become more certain (observation only: no ground truth); never terminates."""
     return params.uncertainty_gain * step.uncertainty_drop - params.step_cost, np.zeros(step.size, dtype=bool)
+
+
+@register_reward("confident")
+def confident(step: StepOutcome, params: RewardParams) -> tuple[np.ndarray, np.ndarray]:
+    """Become more certain; a bonus (and the end) once as certain as on the map (no ground truth)."""
+    done = np.asarray(step.info["confident"], dtype=bool).reshape(step.size)
+    reward = params.uncertainty_gain * step.uncertainty_drop - params.step_cost
+    return reward + params.success_bonus * done, done.copy()
 
 
 @register_reward("error")

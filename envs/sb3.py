@@ -1,7 +1,7 @@
 """Stable-Baselines3 adapter of the batched vector env (optional: needs ``stable-baselines3``).
 
     from envs.sb3 import make_sb3_vec_env
-    venv = make_sb3_vec_env(num_envs=16, n_samples=16, m_samples=16)   # an SB3 VecEnv
+    venv = make_sb3_vec_env(num_envs=16, n_samples=16, m_samples=16)   # an SB3 VecEnv, bounded observations
     model = PPO("MultiInputPolicy", venv, n_steps=64)
 
 :class:`SB3VecEnv` wraps a Gymnasium vector env whose autoreset mode is ``SAME_STEP`` (SB3's own
@@ -9,8 +9,16 @@ semantics: an ended env is reset in the same step, its last observation in
 ``info["terminal_observation"]``, ``info["TimeLimit.truncated"]`` for time limits), converting
 Gymnasium's dict-of-arrays infos to SB3's list of dicts.
 
-:class:`CVAERelocExtractor` is a features extractor for ``MultiInputPolicy`` that brings the
-observation to order one (sample centres span tens of metres, the observed uncertainty -10 to 30)::
+The env's observation is not of order one (sample centres span tens of metres, the observed uncertainty
+runs from -10 to 30, 710 for a non-finite score), and ``MultiInputPolicy``'s default features extractor
+only flattens it. So :func:`make_sb3_vec_env` applies :class:`BoundedObservation` by default: the
+features of :func:`bounded_observation` (centres scaled to [-1, 1] by the scene box, quaternions, symlog
+of uncertainty and spread), so a policy made without ``policy_kwargs`` gets order-one inputs. A policy
+trained so expects those observations: evaluate it on a venv made the same way (or transform a raw
+observation with :meth:`BoundedObservation.transform`); ``bounded=False`` gives the env's own.
+
+:class:`CVAERelocExtractor` is a features extractor for ``MultiInputPolicy`` computing the same features
+from either observation (plus the mean centre and quaternion over the samples)::
 
     PPO("MultiInputPolicy", venv, policy_kwargs={"features_extractor_class": CVAERelocExtractor})
 """
@@ -30,13 +38,27 @@ from .vector import CVAERelocVectorEnv
 
 try:
     from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-    from stable_baselines3.common.vec_env import VecEnv
+    from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 except ImportError as e:  # pragma: no cover - exercised only without the extra
     raise DependencyNotInstalled(
         'envs.sb3 needs stable-baselines3: pip install "cvae-reloc[sb3]" (or: pip install stable-baselines3)'
     ) from e
 
-__all__ = ["SB3VecEnv", "make_sb3_vec_env", "CVAERelocExtractor", "symlog"]
+__all__ = [
+    "SB3VecEnv",
+    "make_sb3_vec_env",
+    "BoundedObservation",
+    "bounded_observation",
+    "CVAERelocExtractor",
+    "symlog",
+    "RAW_KEYS",
+    "BOUNDED_KEYS",
+]
+
+RAW_KEYS = frozenset({"pose_samples", "uncertainty", "sample_spread"})
+"""The env's observation keys (without ``image``)."""
+BOUNDED_KEYS = frozenset({"centres", "quaternions", "uncertainty_symlog", "spread_symlog"})
+"""The keys of :func:`bounded_observation` (without ``image``, passed through)."""
 
 
 def _env_info(infos: dict[str, Any], i: int) -> dict[str, Any]:
@@ -121,12 +143,17 @@ class SB3VecEnv(VecEnv):
         return [False for _ in self._get_indices(indices)]
 
 
-def make_sb3_vec_env(num_envs: int, *, max_episode_steps: int | None = 100, **env_kwargs: Any) -> SB3VecEnv:
-    """The batched vector env (``SAME_STEP`` autoreset) wrapped for SB3; ``env_kwargs`` as for the single env."""
+def make_sb3_vec_env(
+    num_envs: int, *, max_episode_steps: int | None = 100, bounded: bool = True, **env_kwargs: Any
+) -> VecEnv:
+    """The batched vector env (``SAME_STEP`` autoreset) wrapped for SB3; ``env_kwargs`` as for the single env.
+
+    ``bounded`` (default): observations of order one (:class:`BoundedObservation`), what SB3's default
+    ``MultiInputPolicy`` needs; ``False``: the env's own (an :class:`SB3VecEnv`)."""
     venv = CVAERelocVectorEnv(
         num_envs, max_episode_steps=max_episode_steps, autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs
     )
-    return SB3VecEnv(venv)
+    return BoundedObservation(SB3VecEnv(venv)) if bounded else SB3VecEnv(venv)
 
 
 def symlog(x: torch.Tensor) -> torch.Tensor:
@@ -134,41 +161,109 @@ def symlog(x: torch.Tensor) -> torch.Tensor:
     return torch.sign(x) * torch.log1p(torch.abs(x))
 
 
+def _check_raw_space(space: spaces.Space, who: str, image: bool) -> None:
+    keys = set(space.spaces) if isinstance(space, spaces.Dict) else None
+    allowed = (keys == RAW_KEYS) or (image and keys == RAW_KEYS | {"image"})
+    if not allowed:
+        need = sorted(RAW_KEYS) if not image else f"{sorted(RAW_KEYS)} (and optionally 'image')"
+        got = sorted(keys) if keys is not None else space
+        raise ValueError(f"{who} needs the CVAEReloc-v0 observation keys {need}, got {got}")
+
+
+def _centre_scale(pose_space: spaces.Box) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mid-point and half-width (3,) float32 of the scene box, from the pose samples' bounds."""
+    lo, hi = pose_space.low[0, :3].astype(np.float64), pose_space.high[0, :3].astype(np.float64)
+    mid = torch.as_tensor((lo + hi) / 2, dtype=torch.float32)
+    return mid, torch.as_tensor(np.maximum((hi - lo) / 2, 1e-6), dtype=torch.float32)
+
+
+def bounded_observation(
+    observation: dict[str, torch.Tensor], centre_mid: torch.Tensor, centre_half: torch.Tensor
+) -> dict[str, torch.Tensor]:
+    """The env's observation (batched: ``pose_samples`` (B, N, 7), ``uncertainty`` (B, 1),
+    ``sample_spread`` (B, 2)) as order-one features: ``centres`` (B, N, 3) = (centre - mid) / half, in
+    [-1, 1] for the scene box; ``quaternions`` (B, N, 4) as they are (unit, qw >= 0);
+    ``uncertainty_symlog`` (B, 1) and ``spread_symlog`` (B, 2): symlog of the two (the observed
+    uncertainty is symlog(u) already; once more keeps the non-finite score's 710 at 6.6). float32."""
+    samples = observation["pose_samples"]
+    return {
+        "centres": (samples[..., :3] - centre_mid) / centre_half,
+        "quaternions": samples[..., 3:],
+        "uncertainty_symlog": symlog(observation["uncertainty"]),
+        "spread_symlog": symlog(observation["sample_spread"]),
+    }
+
+
+class BoundedObservation(VecEnvWrapper):
+    """The observations (and ``terminal_observation``s) of a ``CVAEReloc-v0`` SB3 ``VecEnv`` as the
+    order-one features of :func:`bounded_observation`; an ``image`` entry is passed through."""
+
+    def __init__(self, venv: VecEnv) -> None:
+        raw = venv.observation_space
+        _check_raw_space(raw, "BoundedObservation", image=True)
+        self.centre_mid, self.centre_half = _centre_scale(raw["pose_samples"])
+        low = self._features({k: raw[k].low for k in RAW_KEYS})  # monotone: the bounds map to the bounds
+        high = self._features({k: raw[k].high for k in RAW_KEYS})
+        space = {k: spaces.Box(low[k], high[k], dtype=np.float32) for k in sorted(BOUNDED_KEYS)}
+        if "image" in raw.spaces:
+            space["image"] = raw["image"]
+        super().__init__(venv, observation_space=spaces.Dict(space))
+
+    def _features(self, one: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """One observation (no batch axis) -> its features."""
+        batch = {k: torch.as_tensor(np.asarray(one[k], np.float32))[None] for k in RAW_KEYS}
+        return {k: v[0].numpy() for k, v in bounded_observation(batch, self.centre_mid, self.centre_half).items()}
+
+    def transform(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """A batch of the env's observations (B, ...) -> the features this wrapper observes."""
+        batch = {k: torch.as_tensor(np.asarray(observation[k], np.float32)) for k in RAW_KEYS}
+        features = bounded_observation(batch, self.centre_mid, self.centre_half)
+        out = {k: v.numpy().copy() for k, v in features.items()}  # never a view of the env's buffers
+        if "image" in observation:
+            out["image"] = observation["image"]
+        return out
+
+    def reset(self):
+        return self.transform(self.venv.reset())
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for info in infos:
+            if "terminal_observation" in info:
+                final = {k: np.asarray(v)[None] for k, v in info["terminal_observation"].items()}
+                info["terminal_observation"] = {k: v[0] for k, v in self.transform(final).items()}
+        return self.transform(obs), rewards, dones, infos
+
+
 class CVAERelocExtractor(BaseFeaturesExtractor):
     """Features of a ``CVAEReloc-v0`` observation, each of order one, for ``MultiInputPolicy``.
 
-    From ``pose_samples`` (B, N, 7): the N centres mapped to [-1, 1] by the space's bounds (the scene box)
-    and the N quaternions as they are, flattened, plus the mean centre and mean quaternion over the
-    samples (their order carries no meaning); ``symlog`` of ``uncertainty`` (B, 1) (the env observes it
-    symlog-transformed already; once more keeps the non-finite score's 710 at 6.6) and of ``sample_spread``
-    (B, 2).
-    -> (B, 7 N + 7 + 3). An observation with ``image`` (``include_image=True``) is refused.
+    The env's observation (``bounded=False``) is first mapped by :func:`bounded_observation`; that of
+    :class:`BoundedObservation` (the default of :func:`make_sb3_vec_env`) is used as it is -- the same
+    features either way. From the N centres (in [-1, 1] by the scene box) and N quaternions, flattened,
+    plus the mean centre and mean quaternion over the samples (their order carries no meaning), and the
+    symlog of uncertainty (B, 1) and of sample spread (B, 2). -> (B, 7 N + 7 + 3). An observation with
+    ``image`` (``include_image=True``) is refused.
     """
 
     def __init__(self, observation_space: spaces.Dict) -> None:
-        keys = {"pose_samples", "uncertainty", "sample_spread"}
-        if not isinstance(observation_space, spaces.Dict) or set(observation_space.spaces) != keys:
-            got = list(observation_space.spaces) if isinstance(observation_space, spaces.Dict) else observation_space
-            raise ValueError(f"CVAERelocExtractor needs the observation keys {sorted(keys)} (no image), got {got}")
-        pose = observation_space["pose_samples"]
-        n = pose.shape[0]
+        keys = set(observation_space.spaces) if isinstance(observation_space, spaces.Dict) else None
+        self.bounded = keys == BOUNDED_KEYS
+        if not self.bounded:
+            if keys is not None and keys - RAW_KEYS - BOUNDED_KEYS == {"image"}:
+                raise ValueError(f"CVAERelocExtractor needs the observation keys {sorted(RAW_KEYS)} (no image)")
+            _check_raw_space(observation_space, "CVAERelocExtractor (no image)", image=False)
+        n = observation_space["centres" if self.bounded else "pose_samples"].shape[0]
         super().__init__(observation_space, features_dim=7 * n + 7 + 3)
-        lo, hi = pose.low[0, :3].astype(np.float64), pose.high[0, :3].astype(np.float64)
-        self.register_buffer("centre_mid", torch.as_tensor((lo + hi) / 2, dtype=torch.float32))
-        self.register_buffer("centre_half", torch.as_tensor(np.maximum((hi - lo) / 2, 1e-6), dtype=torch.float32))
+        if self.bounded:
+            mid, half = torch.zeros(3), torch.ones(3)
+        else:
+            mid, half = _centre_scale(observation_space["pose_samples"])
+        self.register_buffer("centre_mid", mid)
+        self.register_buffer("centre_half", half)
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
-        samples = observations["pose_samples"]  # (B, N, 7)
-        centres = (samples[..., :3] - self.centre_mid) / self.centre_half  # (B, N, 3) in [-1, 1]
-        quats = samples[..., 3:]  # (B, N, 4), qw >= 0
+        f = observations if self.bounded else bounded_observation(observations, self.centre_mid, self.centre_half)
+        centres, quats = f["centres"], f["quaternions"]  # (B, N, 3) in [-1, 1], (B, N, 4) with qw >= 0
         means = torch.cat([centres.mean(1), quats.mean(1)], 1)  # (B, 7)
-        return torch.cat(
-            [
-                centres.flatten(1),
-                quats.flatten(1),
-                means,
-                symlog(observations["uncertainty"]),
-                symlog(observations["sample_spread"]),
-            ],
-            1,
-        )
+        return torch.cat([centres.flatten(1), quats.flatten(1), means, f["uncertainty_symlog"], f["spread_symlog"]], 1)

@@ -8,6 +8,11 @@
 | ``"ood_family"`` (+ ``"level"``) | any name of ``synth_scenes.OOD_FAMILIES`` | that family, at ``level`` or a random OOD level of the scene |
 | ``"world_from_cam"`` | (4, 4) rigid pose in free space | exactly there |
 | ``"light_scale"`` | float in (0, 1] | dims the scene for the episode (a ``light`` family sets its own) |
+
+A start's render conditions (:attr:`Start.conditions`, a ``synth_scenes.image_ood.RenderConditions``)
+hold its light scale and, for an image family (``blur``, ``noise``, ...), the image effect at the
+start's level with a seed drawn from the env's ``np_random`` (drawn only for image families, so the
+other starts never change); the effect then holds for the whole episode (same seed every step).
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from scipy.spatial.transform import Rotation
 
 from reloc.geometry import check_world_from_cam
 from synth_scenes import OOD_FAMILIES, Scene, get_ood_family
+from synth_scenes.image_ood import RenderConditions
 
 from .actions import short_repr
 
@@ -30,6 +36,7 @@ __all__ = [
     "START_MODES",
     "RESET_OPTIONS",
     "DEFAULT_START_FAMILIES",
+    "UNDOABLE_AXES",
     "check_start_families",
     "StartSpec",
     "parse_reset_options",
@@ -39,9 +46,17 @@ __all__ = [
 
 START_MODES = ("ood", "mapped", "random")
 RESET_OPTIONS = ("start", "ood_family", "level", "world_from_cam", "light_scale")
-DEFAULT_START_FAMILIES = tuple(name for name, family in OOD_FAMILIES.items() if family.kind == "offset")
-"""The families a default (``"ood"``) start draws from: every registered OOD family of kind ``offset``.
-The env's ``start_families`` argument replaces them."""
+UNDOABLE_AXES = ("lateral", "yaw", "pitch")
+"""The offset axes the discrete actions can undo (strafe, turn, look); none moves the camera vertically,
+so a ``height`` start cannot be undone, and no motion undoes a ``light`` start."""
+
+DEFAULT_START_FAMILIES = tuple(
+    name for name, family in OOD_FAMILIES.items() if family.kind == "offset" and family.offset_axis in UNDOABLE_AXES
+)
+"""The families a default (``"ood"``) start draws from: the registered OOD families of kind ``offset`` whose
+axis the actions can undo (:data:`UNDOABLE_AXES`: lateral, yaw, pitch), so that the oracle
+(:class:`envs.agents.OracleAgent`) can solve every default start. The env's ``start_families`` argument
+replaces them (``height`` and ``light`` starts stay available, as tasks an agent cannot undo)."""
 
 
 def check_start_families(value: Any) -> tuple[str, ...]:
@@ -71,13 +86,21 @@ class StartSpec:
 
 @dataclass(frozen=True)
 class Start:
-    """One drawn start: camera centre (3,), yaw / pitch / roll (rad, R = Ry Rx Rz) and light scale."""
+    """One drawn start: camera centre (3,), yaw / pitch / roll (rad, R = Ry Rx Rz), light scale and the
+    render ``conditions`` (default: the light scale alone, no image effect)."""
 
     position: np.ndarray
     yaw: float
     pitch: float
     roll: float
     light_scale: float
+    conditions: RenderConditions | None = None
+
+    def __post_init__(self) -> None:
+        if self.conditions is None:
+            object.__setattr__(self, "conditions", RenderConditions(light_scale=self.light_scale))
+        elif self.conditions.light_scale != self.light_scale:
+            raise ValueError("Start conditions' light scale must equal light_scale")
 
 
 def _light_scale(value: Any) -> float:
@@ -149,9 +172,10 @@ def parse_reset_options(
     return StartSpec(start, family, level, pose, light, families)
 
 
-def _from_pose(world_from_cam: np.ndarray, light_scale: float) -> Start:
+def _from_pose(world_from_cam: np.ndarray, light_scale: float, conditions: RenderConditions | None = None) -> Start:
     yaw, pitch, roll = Rotation.from_matrix(world_from_cam[:3, :3]).as_euler("YXZ")
-    return Start(world_from_cam[:3, 3].astype(np.float64).copy(), float(yaw), float(pitch), float(roll), light_scale)
+    position = world_from_cam[:3, 3].astype(np.float64).copy()
+    return Start(position, float(yaw), float(pitch), float(roll), light_scale, conditions)
 
 
 def _rot_y(a: float) -> np.ndarray:
@@ -182,4 +206,8 @@ def draw_start(spec: StartSpec, scene: Scene, mapped_reference: np.ndarray, rng:
         level = float(levels[int(rng.integers(len(levels)))])
     if family.kind == "light":
         light = scene.ood_light_scale(name, level)
-    return _from_pose(scene.ood_poses(name, level, 1, rng)[0], light)
+    T = scene.ood_poses(name, level, 1, rng)[0]
+    if family.kind != "image":
+        return _from_pose(T, light)
+    c = family.conditions(level, int(rng.integers(2**63)))
+    return _from_pose(T, light, RenderConditions(light, c.effect, c.level, c.seed))

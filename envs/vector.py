@@ -246,7 +246,10 @@ class CVAERelocVectorEnv(VectorEnv):
         final_obs = np.full(K, None, dtype=object)
         for i in done_idx:
             final_obs[i] = copy.deepcopy(one_env(obs, int(i)))
-        final_info = _batched_info({key: value.copy() for key, value in info.items()}, mask)
+        final_info = _batched_info(  # as Gymnasium lays it out: zeros where an env did not end
+            {key: np.where(mask.reshape(-1, *[1] * (v.ndim - 1)), v, np.zeros_like(v)) for key, v in info.items()},
+            mask,
+        )
         no_options = parse_reset_options(None, self._core.scene, self.config.start, self.config.start_families)
         for i in done_idx:
             self._core.start(int(i), no_options, self._rng(int(i)))

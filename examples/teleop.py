@@ -8,6 +8,10 @@ shows the env's ``rgb_array`` frame: the camera view and the top-down map with t
 samples coloured by likelihood (cyan = most likely). The continuous variant (default) has a true
 no-op (the zero motion) for the frames without a key; ``--discrete`` uses ``Discrete(8)``, whose
 frames without a key repeat action 0 (forward), as ``play`` needs some action every frame.
+
+Without a screen (Linux with DISPLAY and WAYLAND_DISPLAY unset, SDL_VIDEODRIVER unset) it refuses at
+once, exit status 2, with the one line of :func:`envs.human.check_screen`: ``play`` would wait for keys
+that nobody can press.
 """
 
 from __future__ import annotations
@@ -16,12 +20,21 @@ import argparse
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.error import DependencyNotInstalled
 from gymnasium.utils.play import play
 
 import envs  # noqa: F401  (registers CVAEReloc-v0)
+from envs.human import check_screen, import_pygame
+
+
+def check_ready() -> None:
+    """``DependencyNotInstalled`` without pygame, ``RuntimeError`` without a screen (one line each)."""
+    import_pygame()
+    check_screen()
 
 
 def main(discrete: bool = False, fps: int = 8, seed: int = 0) -> None:
+    check_ready()  # before the env is built: nothing to wait for
     env = gym.make("CVAEReloc-v0", render_mode="rgb_array", continuous=not discrete)
     keys = env.unwrapped.get_keys_to_action()
     noop = 0 if discrete else np.zeros(4, np.float32)
@@ -34,4 +47,8 @@ if __name__ == "__main__":
     ap.add_argument("--fps", type=int, default=8)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
+    try:
+        check_ready()
+    except (RuntimeError, DependencyNotInstalled) as e:
+        ap.exit(2, f"{ap.prog}: error: {e}\n")
     main(a.discrete, a.fps, a.seed)

@@ -43,7 +43,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from tqdm import tqdm
 
-from envs.agents import make_agent
+from envs.agents import OracleAgent, make_agent
 from envs.evaluation import (
     EpisodeRecord,
     EpisodeTracker,
@@ -63,7 +63,9 @@ from reloc.runtime import set_threads
 
 logger = logging.getLogger("train_agent")
 
-BASELINES = ("random", "uncertainty_seeking")
+BASELINES = ("random", "uncertainty_seeking", "oracle")
+"""The agents every PPO policy is compared with; ``oracle`` (greedy on the true distance to the map) is the
+task's ceiling."""
 U_CLIP = UNCERTAINTY_BOUNDS[1]  # the observed uncertainty's upper bound: a non-finite score
 CURVE_FIELDS = (
     "reward",
@@ -93,7 +95,7 @@ class TrainAgentConfig:
     steps: int = 40_000
     num_envs: int = 16
     seeds: tuple[int, ...] = (0, 1, 2)
-    rewards: tuple[str, ...] = ("uncertainty",)
+    rewards: tuple[str, ...] = ("confident",)
     train_families: tuple[str, ...] = DEFAULT_START_FAMILIES
     eval_families: tuple[str, ...] = DEFAULT_START_FAMILIES
     eval_episodes: int = 32
@@ -116,7 +118,12 @@ class TrainAgentConfig:
 
     def __post_init__(self) -> None:
         s = object.__setattr__
-        for name in ("steps", "num_envs", "eval_episodes", "max_episode_steps", "n_samples", "m_samples"):
+        if isinstance(self.steps, bool) or not isinstance(self.steps, (int, np.integer)) or self.steps < 0:
+            raise ValueError(
+                f"steps must be a non-negative integer (0: evaluate the baselines only), got {self.steps!r}"
+            )
+        s(self, "steps", int(self.steps))
+        for name in ("num_envs", "eval_episodes", "max_episode_steps", "n_samples", "m_samples"):
             s(self, name, _positive_int(name, getattr(self, name)))
         for name in ("n_steps", "batch_size", "n_epochs", "threads"):
             s(self, name, _positive_int(name, getattr(self, name)))
@@ -194,8 +201,9 @@ class CurveCallback(BaseCallback):
 
 def train_policy(cfg: TrainAgentConfig, reward: str, seed: int, out: Path) -> tuple[PPO, list[dict[str, Any]]]:
     """Train one PPO policy; save it to ``out/policies/ppo_<reward>_s<seed>.zip``. -> (model, curve rows)."""
-    venv = make_sb3_vec_env(
+    venv = make_sb3_vec_env(  # the env's own observations: CVAERelocExtractor brings them to order one
         cfg.num_envs,
+        bounded=False,
         max_episode_steps=cfg.max_episode_steps,
         reward=reward,
         start="ood",
@@ -253,14 +261,25 @@ def _success_by_start(records: Sequence[EpisodeRecord], agents: Sequence[str], f
     return np.array([np.mean([r.success for r in sel if (r.family, r.start) == k]) for k in keys])
 
 
-def evaluate(cfg: TrainAgentConfig, policies: dict[str, PPO]) -> list[EpisodeRecord]:
-    """Every policy and baseline on the same seeded starts. -> the episode records."""
+def evaluate(cfg: TrainAgentConfig, policies: dict[str, PPO]) -> tuple[list[EpisodeRecord], dict[str, float]]:
+    """Every policy and baseline on the same seeded starts. -> (the episode records, the task's success
+    criterion as the env resolved it: thresholds in m and deg, the confident raw uncertainty)."""
     venv = CVAERelocVectorEnv(
         cfg.num_envs, max_episode_steps=cfg.max_episode_steps, reward="confident_correct", **cfg.env_arguments()
     )
+    t_m, r_deg = venv.core.success_thresholds
+    task = {
+        "success_t_m": t_m,
+        "success_r_deg": r_deg,
+        "confident_uncertainty": venv.core.confident_uncertainty,
+        "success_quantile": venv.config.success_quantile,
+    }
     agents: dict[str, Any] = dict(policies)
     for name in BASELINES:
-        agents[name] = make_agent(name, venv.single_action_space, seed=cfg.eval_seed)
+        if name == "oracle":
+            agents[name] = OracleAgent(venv)
+        else:
+            agents[name] = make_agent(name, venv.single_action_space, seed=cfg.eval_seed)
     total = len(agents) * len(cfg.eval_families) * cfg.eval_episodes
     records: list[EpisodeRecord] = []
     with tqdm(total=total, desc="evaluation", unit="episode", disable=not cfg.progress) as bar:
@@ -278,14 +297,14 @@ def evaluate(cfg: TrainAgentConfig, policies: dict[str, PPO]) -> list[EpisodeRec
             )
             logger.info("evaluated %s in %.0f s", name, time.perf_counter() - t0)
     venv.close()
-    return records
+    return records, task
 
 
 def summarize(cfg: TrainAgentConfig, records: Sequence[EpisodeRecord]) -> dict[str, Any]:
     """Per agent and family, the seeds of each reward pooled, and PPO minus each baseline (paired by start)."""
     rows = summarize_episodes(records)
     pooled, differences = [], []
-    for reward in cfg.rewards:
+    for reward in cfg.rewards if cfg.steps else ():
         names = [f"ppo_{reward}_s{seed}" for seed in cfg.seeds]
         for family in [*cfg.eval_families, "all"]:
             sel = [r for r in records if r.agent in names and family in ("all", r.family)]
@@ -306,7 +325,11 @@ def summarize(cfg: TrainAgentConfig, records: Sequence[EpisodeRecord]) -> dict[s
     return {"per_agent": rows, "pooled": pooled, "paired_differences": differences}
 
 
-def write_curve(path_csv: Path, path_png: Path, rows: list[dict[str, Any]]) -> None:
+def write_curve(
+    path_csv: Path, path_png: Path, rows: list[dict[str, Any]], baselines: dict[str, float] | None = None
+) -> None:
+    """The learning curve as CSV and PNG; ``baselines`` (agent -> success rate over all evaluation starts)
+    are drawn as horizontal lines on the success panel."""
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(CURVE_FIELDS), lineterminator="\n")
     writer.writeheader()
@@ -341,11 +364,15 @@ def write_curve(path_csv: Path, path_png: Path, rows: list[dict[str, Any]]) -> N
             n = min(len(x) for x, _ in curves)
             mean = np.nanmean([y[:n] for _, y in curves], axis=0)
             ax.plot(curves[0][0][:n], mean, color=color, lw=2, label=f"{reward} (mean of {len(seeds)} seeds)")
+        if key == "success_rate":
+            for j, (name, rate) in enumerate((baselines or {}).items()):
+                ax.axhline(rate, color="k", ls=("--", ":", "-.")[j % 3], lw=1, label=f"{name} (evaluation)")
         ax.set_xlabel("env steps")
         ax.set_ylabel(label)
         ax.set_yscale(scale)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
+    axes[1].legend(fontsize=7)
     fig.suptitle("PPO on CVAEReloc-v0: episodes ended in each rollout (per reward and seed)")
     fig.tight_layout()
     with atomic_path(path_png) as tmp:
@@ -357,16 +384,19 @@ def _interval(row: dict[str, Any]) -> str:
     return f"{row['success_rate']:.2f} [{row['success_low']:.2f}, {row['success_high']:.2f}]"
 
 
-def evaluation_markdown(cfg: TrainAgentConfig, summary: dict[str, Any], command: str) -> str:
+def evaluation_markdown(cfg: TrainAgentConfig, summary: dict[str, Any], task: dict[str, float], command: str) -> str:
     lines = [
         "# PPO vs baselines on CVAEReloc-v0: same seeded OOD starts",
         "",
         f"`{command}`",
         "",
         f"{cfg.eval_episodes} starts per family (seed {cfg.eval_seed}), episodes end at the first success or after "
-        f"{cfg.max_episode_steps} steps; success = medoid within 0.5 m / 10 deg and uncertainty below the mapped "
-        "90th percentile. Success rate [95 % bootstrap interval over starts]; median final uncertainty (nats) and "
-        f"translation error (m). PPO {'deterministic (argmax)' if cfg.deterministic else 'stochastic'}.",
+        f"{cfg.max_episode_steps} steps; success = medoid within {task['success_t_m']:.2f} m / "
+        f"{task['success_r_deg']:.1f} deg (the {task['success_quantile']:.0%} quantile of the checkpoint's own errors "
+        f"on mapped views, unless set) and raw uncertainty below {task['confident_uncertainty']:.3g} (the mapped 90th "
+        "percentile). Success rate [95 % bootstrap interval over starts]; median final uncertainty U (symlog of the "
+        f"raw) and translation error (m). PPO {'deterministic (argmax)' if cfg.deterministic else 'stochastic'}; "
+        "oracle = greedy on the true distance to the map (the ceiling).",
         "",
     ]
     families = [*cfg.eval_families, "all"]
@@ -413,7 +443,13 @@ EPISODE_FIELDS = tuple(EpisodeRecord.__dataclass_fields__)
 
 
 def write_evaluation(
-    out: Path, cfg: TrainAgentConfig, records: Sequence[EpisodeRecord], timings: dict[str, float], command: str
+    out: Path,
+    cfg: TrainAgentConfig,
+    records: Sequence[EpisodeRecord],
+    timings: dict[str, float],
+    command: str,
+    task: dict[str, float],
+    throughput: dict[str, float] | None = None,
 ) -> str:
     """``evaluation.json`` (config, seconds, summary), ``evaluation_episodes.csv`` (one row per episode) and
     ``evaluation.md`` under ``out``. -> the Markdown."""
@@ -424,6 +460,8 @@ def write_evaluation(
             "command": command,
             "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
             "seconds": {k: round(v, 1) for k, v in timings.items()},
+            "train_env_steps_per_s": throughput or {},
+            "task": task,
             **summary,
         },
     )
@@ -433,7 +471,7 @@ def write_evaluation(
     for r in records:
         writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.to_dict().items()})
     atomic_write_text(out / "evaluation_episodes.csv", buf.getvalue())
-    md = evaluation_markdown(cfg, summary, command)
+    md = evaluation_markdown(cfg, summary, task, command)
     atomic_write_text(out / "evaluation.md", md)
     return md
 
@@ -447,19 +485,26 @@ def main(cfg: TrainAgentConfig, command: str = "python examples/train_agent.py")
     policies: dict[str, PPO] = {}
     curve: list[dict[str, Any]] = []
     timings: dict[str, float] = {}
-    for reward in cfg.rewards:
+    throughput: dict[str, float] = {}
+    for reward in cfg.rewards if cfg.steps else ():
         for seed in cfg.seeds:
             t = time.perf_counter()
             model, rows = train_policy(cfg, reward, seed, out)
-            timings[f"train ppo_{reward}_s{seed}"] = time.perf_counter() - t
-            policies[f"ppo_{reward}_s{seed}"] = model
+            name = f"ppo_{reward}_s{seed}"
+            timings[f"train {name}"] = time.perf_counter() - t
+            throughput[name] = model.num_timesteps / timings[f"train {name}"]
+            policies[name] = model
             curve += rows
             write_curve(out / "learning_curve.csv", out / "learning_curve.png", curve)
     t = time.perf_counter()
-    records = evaluate(cfg, policies)
+    records, task = evaluate(cfg, policies)
     timings["evaluation"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
-    print(write_evaluation(out, cfg, records, timings, command))
+    md = write_evaluation(out, cfg, records, timings, command, task, throughput)
+    if curve:
+        rates = {r["agent"]: r["success_rate"] for r in summarize_episodes(records) if r["family"] == "all"}
+        write_curve(out / "learning_curve.csv", out / "learning_curve.png", curve, {b: rates[b] for b in BASELINES})
+    print(md)
     logger.info("done in %.0f s -> %s", timings["total"], out)
     return out
 
@@ -468,7 +513,7 @@ def parse_args(argv: Sequence[str] | None = None) -> TrainAgentConfig:
     d = TrainAgentConfig()
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default=d.out)
-    p.add_argument("--steps", type=int, default=d.steps, help="env steps per training run")
+    p.add_argument("--steps", type=int, default=d.steps, help="env steps per training run (0: baselines only)")
     p.add_argument("--num-envs", type=int, default=d.num_envs)
     p.add_argument("--seeds", type=int, nargs="+", default=list(d.seeds))
     p.add_argument("--rewards", nargs="+", default=list(d.rewards), choices=sorted(REWARDS))

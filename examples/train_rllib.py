@@ -184,7 +184,9 @@ class ReturnWindowCallback(BaseCallback):
 def train_sb3(cfg: TrainRLlibConfig) -> list[dict[str, Any]]:
     """The same task with SB3 PPO on the batched vector env (K = env_runners). -> one row per rollout."""
     K = cfg.env_runners
-    venv = make_sb3_vec_env(K, max_episode_steps=cfg.max_episode_steps, **cfg.env_kwargs)
+    venv = make_sb3_vec_env(
+        K, max_episode_steps=cfg.max_episode_steps, bounded=False, **cfg.env_kwargs
+    )  # as RLlib sees it
     venv.seed(cfg.seed)
     callback = ReturnWindowCallback()
     model = PPO(

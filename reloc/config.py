@@ -170,7 +170,7 @@ class ModelConfig:
     component_init_scale: the decoder's first-layer (and skip) weights of the one-hot inputs are
         multiplied by this at initialisation, so that the components start apart [ours]. At 1 the
         continuous z takes the mode identity first and c stays unused (toy: 2 of 3 seeds); at 5 c
-        takes it in every seed (tests/reloc/test_model_options.py).
+        takes it in every seed (tests/reloc/test_model.py, the discrete-component tests).
     """
 
     backbone: str = "resnet18"
@@ -271,7 +271,7 @@ class TrainConfig:
     kl_warmup_iters: iterations with KL weight 0 (paper: 10k); kl_ramp_iters: linear ramp 0 -> 1 after
         that [ours: 10k].
     free_bits: floor (nats) on the batch-mean KL term: the KL is not penalised below it [ours; 0 = paper].
-        It keeps the latent alive where the image determines the pose (see README, "latent collapse").
+        It keeps the latent alive where the image determines the pose (see docs/method.md, "Latent collapse").
     lr_schedule: "constant" (paper, silent on schedules) or "cosine" [ours].
     grad_clip: max gradient norm, None = off [ours].
     augment: docs/method.md §6 augmentation (random crop, Gaussian blur, colour jitter); only applies when
@@ -368,6 +368,11 @@ _CPU_TRAIN = TrainConfig(
     log_every=250,
 )
 
+_PAPER_CPU_MODEL = ModelConfig(
+    backbone="efficientnet_lite0", pretrained=True, freeze_backbone=True, image_size=128, resize_shorter=128
+)
+_PAPER_CPU_TRAIN = TrainConfig(augment=False, cache_features=True)  # every other field is the paper's
+
 PRESETS: dict[str, Preset] = {
     "paper": Preset(
         ModelConfig(pretrained=True),
@@ -386,7 +391,20 @@ PRESETS: dict[str, Preset] = {
         _CPU_MODEL.replace(backbone="efficientnet_lite0", pretrained=True),
         _CPU_TRAIN,
         "2-core CPU: frozen ImageNet EfficientNet-Lite0 (offline weights) at 128 px with cached features, "
-        "MLPs 5x256, K=8, AdamW 1e-3 cosine, 2000 iterations, free bits 2 nats (see README for why)",
+        "MLPs 5x256, K=8, AdamW 1e-3 cosine, 2000 iterations, free bits 2 nats (docs/method.md, 'Presets', says why)",
+    ),
+    "paper-cpu": Preset(
+        _PAPER_CPU_MODEL,
+        _PAPER_CPU_TRAIN,
+        "the paper's training schedule exactly (AdamW 1e-4 / 1e-2, constant rate, batch 128, 30k iterations, "
+        "K=100, KL weight 0 for 10k then ramp over 10k, no free bits, no clipping) and its MLPs 5x512, on "
+        "frozen, cached ImageNet EfficientNet-Lite0 features at 128 px (no augmentation: features are cached)",
+    ),
+    "paper-cpu-mc8": Preset(
+        _PAPER_CPU_MODEL,
+        _PAPER_CPU_TRAIN.replace(mc_samples=8),
+        "'paper-cpu' with K=8 Monte Carlo samples instead of 100 (the sample count only changes the "
+        "gradient's variance): about a twelfth of the decoder rows per iteration",
     ),
     "cpu-random": Preset(
         _CPU_MODEL,

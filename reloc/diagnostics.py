@@ -1,4 +1,4 @@
-"""Training diagnostics that reveal latent collapse (see README, "latent collapse").
+"""Training diagnostics that reveal latent collapse (see docs/method.md, "Latent collapse").
 
 * ELBO terms (reconstruction log-likelihood, KL) and the KL of each latent dimension's marginal;
 * active latent dimensions (variance over poses of the posterior mean, Burda et al.: > 0.01);
@@ -13,7 +13,6 @@ warns with :class:`LatentCollapseWarning`.
 
 from __future__ import annotations
 
-import logging
 import warnings
 
 import torch
@@ -21,8 +20,6 @@ import torch
 from reloc.geometry import rotation_error_deg, translation_error
 from reloc.latent import discrete_kl_to_uniform
 from reloc.noise import DOF_NAMES, HeteroscedasticNoise
-
-logger = logging.getLogger(__name__)
 
 __all__ = ["latent_diagnostics", "check_collapse", "LatentCollapseWarning"]
 
@@ -81,7 +78,7 @@ def latent_diagnostics(
 
 
 def check_collapse(diag: dict, *, kl_floor: float = 0.05, warn: bool = True) -> bool:
-    """True (and a LatentCollapseWarning) when the KL is below ``kl_floor`` nats: q(z|y) is then the
+    """True (and one LatentCollapseWarning) when the KL is below ``kl_floor`` nats: q(z|y) is then the
     prior for every pose, z carries no information about y and the decoder cannot depend on it in any
     way the likelihood rewards. The message reports the decoder's z-sensitivity against the noise."""
     sig = diag["sigma"]
@@ -95,6 +92,7 @@ def check_collapse(diag: dict, *, kl_floor: float = 0.05, warn: bool = True) -> 
             "The epistemic score will be (nearly) constant. Use free bits (TrainConfig.free_bits, e.g. 2-4 nats) "
             "or train on a scene with ambiguity."
         )
-        logger.warning(msg)
+        # one channel, not two: a warning (filterable by its category, once per call site) and no log record
+        # of the same text, which printed the message twice in every `reloc train`
         warnings.warn(msg, LatentCollapseWarning, stacklevel=2)
     return collapsed

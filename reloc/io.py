@@ -2,8 +2,11 @@
 
 Every file the package writes goes through :func:`atomic_path` (a temporary file in the target folder,
 then ``os.replace``): a reader never sees a half-written file, and an interrupted run leaves the
-previous version intact. Stages call :func:`check_output_dir` / :func:`check_output_file` on their
-outputs *before* any training or rendering, so a bad ``--out`` costs nothing.
+previous version intact. The writer is :mod:`synth_scenes.safe_io`'s, the one both packages use; the
+functions here create missing parent folders. A failed write (no space left on device, read-only file
+system, ...) raises :class:`OutputWriteError` (an ``OSError`` and a ``ValueError``) naming the path and
+the cause. Stages call :func:`check_output_dir` / :func:`check_output_file` on their outputs *before*
+any training or rendering, so a bad ``--out`` costs nothing.
 
 JSON written here maps NaN and +-inf to ``null`` and numpy / torch scalars and arrays to plain types
 (:func:`to_jsonable`), so ``json.loads`` of any file we write works in every language.
@@ -16,17 +19,20 @@ import hashlib
 import json
 import math
 import os
-import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
+from synth_scenes import safe_io
+from synth_scenes.safe_io import OutputPathError, OutputWriteError, atomic_paths
+
 __all__ = [
     "OutputPathError",
+    "OutputWriteError",
     "atomic_path",
+    "atomic_paths",
     "atomic_write_text",
     "atomic_write_bytes",
     "atomic_write_json",
@@ -39,46 +45,23 @@ __all__ = [
 ]
 
 
-class OutputPathError(ValueError):
-    """An output path cannot be written (a file where a folder is needed, no permission, ...)."""
-
-
-@contextlib.contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+def atomic_path(path: str | os.PathLike) -> contextlib.AbstractContextManager[Path]:
     """Yield a temporary path next to ``path`` (same suffix); on success move it onto ``path``.
 
     The parent folder is created if needed. On an exception the temporary file is removed and
     ``path`` is left untouched. The file gets ordinary permissions (``0o666`` minus the umask).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{path.suffix}", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-        raise
+    return safe_io.atomic_path(path, parents=True)
 
 
 def atomic_write_text(path: str | os.PathLike, text: str, encoding: str = "utf-8") -> Path:
     """Write ``text`` to ``path`` atomically. Returns ``path``."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(text, encoding=encoding)
-    return Path(path)
+    return safe_io.atomic_write_text(path, text, encoding, parents=True)
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically. Returns ``path``."""
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(data)
-    return Path(path)
+    return safe_io.atomic_write_bytes(path, data, parents=True)
 
 
 def atomic_write_json(path: str | os.PathLike, obj: Any, indent: int | None = 1) -> Path:
@@ -86,10 +69,34 @@ def atomic_write_json(path: str | os.PathLike, obj: Any, indent: int | None = 1)
     return atomic_write_text(path, json.dumps(to_jsonable(obj), indent=indent, allow_nan=False) + "\n")
 
 
+class _WriteRecorder:
+    """A binary file for ``torch.save`` that keeps the ``OSError`` of a failed write: torch's writer
+    turns it into a ``RuntimeError`` ("unexpected pos ...") that names neither the file nor the cause."""
+
+    def __init__(self, f: Any) -> None:
+        self.f, self.error = f, None
+
+    def write(self, data: bytes) -> int:
+        try:
+            return self.f.write(data)
+        except OSError as e:
+            self.error = e
+            raise
+
+    def flush(self) -> None:
+        self.f.flush()
+
+
 def atomic_torch_save(path: str | os.PathLike, obj: Any) -> Path:
-    """``torch.save(obj)`` to ``path`` atomically."""
-    with atomic_path(path) as tmp:
-        torch.save(obj, tmp)
+    """``torch.save(obj)`` to ``path`` atomically; a full disk raises :class:`OutputWriteError` naming it."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        recorder = _WriteRecorder(f)
+        try:
+            torch.save(obj, recorder)
+        except RuntimeError:
+            if recorder.error is None:
+                raise
+            raise recorder.error from None
     return Path(path)
 
 

@@ -1,6 +1,7 @@
 """``synth-scenes``: generate datasets, preview them, list families.
 
     synth-scenes generate --family corridor --split train --frames 200 --size 128 --seed 0 --out DIR
+    synth-scenes generate --family corridor --split test --frames 100 --seed 1 --out DIR   # the train set's scene
     synth-scenes generate --family corridor --split ood --ood yaw --levels 0 0.2 0.5 1.0 --out DIR
     synth-scenes generate ... --workers 2                       # local processes
     synth-scenes generate ... --executor ray --shards 8 [--address auto|HOST:PORT] [--connect-timeout 30]
@@ -177,7 +178,17 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="{generate,preview,verify,list}")
 
     # generate: an option not given keeps GenerateConfig's default (config=...), shown by the help
-    g = sub.add_parser("generate", help="render a dataset directory (resumes an interrupted run)")
+    g = sub.add_parser(
+        "generate",
+        help="render a dataset directory (resumes an interrupted run)",
+        description=(
+            "Render a dataset directory (resumes an interrupted run). --seed seeds only the pose sampling; "
+            "the scene comes from --scene-seed, so the train, test and OOD sets of one --scene-seed show one "
+            "scene whatever their --seed. Sets made by earlier versions without --scene-seed used --seed as "
+            "the scene seed: their manifest.json records it (scene.seed); pass it as --scene-seed to pair a "
+            "new set with them."
+        ),
+    )
     _later(
         g.add_argument("--family", required=True, help="scene family"),
         choices=lambda: sorted(_lib("families").FAMILIES),
@@ -194,11 +205,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _later(g.add_argument("--size", type=int, nargs="+", metavar="PX", help="SIZE or WIDTH HEIGHT"), config="size")
     _later(g.add_argument("--yfov", type=float, help="vertical field of view (degrees)"), config="yfov")
+    _later(g.add_argument("--seed", type=int, help="pose sampling seed (not the scene's: see above)"), config="seed")
     _later(
-        g.add_argument("--seed", type=int, help="pose sampling seed (and scene seed unless --scene-seed)"),
-        config="seed",
+        g.add_argument(
+            "--scene-seed",
+            type=int,
+            help="scene seed (colours, landmarks): keep the training set's for its test and OOD sets",
+        ),
+        config="scene_seed",
     )
-    g.add_argument("--scene-seed", type=int, default=None, help="scene seed (default: --seed)")
     g.add_argument(
         "--param",
         type=parse_param,
@@ -207,7 +222,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="scene parameter (repeatable; see `synth-scenes list`)",
     )
-    g.add_argument("--landmarks", type=int, default=None, help="number of symmetry-breaking landmarks")
+    g.add_argument(
+        "--landmarks", type=int, default=None, help="number of symmetry-breaking landmarks (default: the family's)"
+    )
     _later(
         g.add_argument("--lighting", help="lighting preset"),
         choices=lambda: sorted(_lib("lighting").LIGHTING_PRESETS),
@@ -263,7 +280,18 @@ def _generate(args: argparse.Namespace) -> int:
         params["landmarks"] = args.landmarks
     given = {  # the options not given keep GenerateConfig's defaults
         k: getattr(args, k)
-        for k in ("split", "frames", "yfov", "seed", "lighting", "workers", "executor", "connect_timeout", "retries")
+        for k in (
+            "split",
+            "frames",
+            "yfov",
+            "seed",
+            "scene_seed",
+            "lighting",
+            "workers",
+            "executor",
+            "connect_timeout",
+            "retries",
+        )
         if getattr(args, k) is not None
     }
     if args.size is not None:
@@ -273,7 +301,6 @@ def _generate(args: argparse.Namespace) -> int:
         params=params,
         ood=args.ood,
         levels=tuple(args.levels) if args.levels else None,
-        scene_seed=args.scene_seed,
         depth=args.depth,
         shards=args.shards,
         address=args.address,

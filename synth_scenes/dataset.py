@@ -42,6 +42,7 @@ __all__ = [
     "read_png_rgb",
     "read_png_depth",
     "META_KEYS",
+    "EFFECT_META",
     "write_checksums",
     "verify_dataset",
     "DatasetCheck",
@@ -61,6 +62,11 @@ _FLOAT_MAX = sys.float_info.max
 
 META_KEYS = ("name", "split", "ood_family", "level", "distance_m", "distance_deg", "light_scale", "ood_distance")
 _META_DTYPES = {"level": float, "distance_m": float, "distance_deg": float, "light_scale": float, "ood_distance": float}
+EFFECT_META = {"effect": "none", "effect_level": 0.0, "effect_seed": 0}
+"""Optional per-frame fields -> their default: a frame's image effect, its level and seed
+(:class:`~synth_scenes.image_ood.RenderConditions`). Written only for frames of an image OOD family;
+older manifests and the other frames lack them and read as the defaults (no effect)."""
+_EFFECT_DTYPES = {"effect": object, "effect_level": float, "effect_seed": np.int64}
 
 
 @dataclass
@@ -70,7 +76,8 @@ class SynthDataset:
     ``images`` uint8 (N, H, W, 3) (``None`` with ``load_images=False``), ``world_from_cam``
     float64 (N, 4, 4) (exact, from the manifest), ``intrinsics`` (3, 3), ``meta``: per-frame
     arrays (``name``, ``split``, ``ood_family``, ``level``, ``distance_m``, ``distance_deg``,
-    ``light_scale``, ``ood_distance``), ``scene_config``, ``manifest`` (the parsed JSON),
+    ``light_scale``, ``ood_distance``, and :data:`EFFECT_META`: ``effect``, ``effect_level``,
+    ``effect_seed``), ``scene_config``, ``manifest`` (the parsed JSON),
     ``depth`` float32 (N, H, W) metres when the dataset has depth and images were loaded.
     """
 
@@ -147,6 +154,13 @@ def _check_frames(path: Path, frames: list) -> None:
                 raise _frame_error(path, i, f"{k} must be a number, got {f[k]!r}")
         if not _check_matrix(f["world_from_cam"], (4, 4)):
             raise _frame_error(path, i, "world_from_cam must be a 4x4 list of numbers")
+        if not isinstance(f.get("effect", ""), str):
+            raise _frame_error(path, i, f"effect must be a string, got {f['effect']!r}")
+        if not _is_number(f.get("effect_level", 0.0)):
+            raise _frame_error(path, i, f"effect_level must be a number, got {f['effect_level']!r}")
+        seed = f.get("effect_seed", 0)
+        if not (_is_int(seed) and 0 <= seed < 2**63):
+            raise _frame_error(path, i, f"effect_seed must be an integer in [0, 2**63), got {seed!r}")
 
 
 def read_manifest(root: str | os.PathLike) -> dict[str, Any]:
@@ -227,7 +241,9 @@ def load_dataset(root: str | os.PathLike, load_images: bool = True) -> SynthData
         raise ValueError(f"{mpath}: invalid scene ({exc})") from None
     poses = np.array([f["world_from_cam"] for f in frames], dtype=np.float64).reshape(n, 4, 4)
     meta = {k: np.array([f[k] for f in frames], dtype=_META_DTYPES.get(k, object)) for k in META_KEYS}
-    for k in ("name", "split", "ood_family"):
+    for k, default in EFFECT_META.items():
+        meta[k] = np.array([f.get(k, default) for f in frames], dtype=_EFFECT_DTYPES[k])
+    for k in ("name", "split", "ood_family", "effect"):
         meta[k] = meta[k].astype(str)
     if not (root / POSES).is_file():
         raise ValueError(f"{root} is incomplete: no {POSES}")

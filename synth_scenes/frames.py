@@ -29,6 +29,7 @@ import numpy as np
 
 from .config import SceneConfig, canonical_json
 from .dataset import DEPTH_DIR, DEPTH_SCALE_M, IMAGES_DIR
+from .image_ood import RenderConditions
 from .registry import make_scene
 from .render import get_renderer
 from .safe_io import atomic_write_bytes, file_sha256
@@ -143,7 +144,9 @@ class FrameJob:
 
     ``scene``: ``SceneConfig.to_dict()``; ``indices`` (k,) frame numbers; ``world_from_cam``
     (k, 4, 4) and ``light_scale`` (k,) for those frames; image ``width`` × ``height``, ``yfov``
-    in degrees, ``depth``: also write depth images.
+    in degrees, ``depth``: also write depth images. ``conditions``: ``None`` (render with
+    ``light_scale``) or k :class:`~synth_scenes.image_ood.RenderConditions` (light scale and image
+    effect of each frame; their light scales must equal ``light_scale``).
     """
 
     scene: dict[str, Any]
@@ -154,6 +157,7 @@ class FrameJob:
     indices: np.ndarray
     world_from_cam: np.ndarray
     light_scale: np.ndarray
+    conditions: tuple[RenderConditions, ...] | None = None
 
     def __post_init__(self) -> None:
         k = len(self.indices)
@@ -162,6 +166,13 @@ class FrameJob:
                 f"FrameJob needs world_from_cam (k, 4, 4) and light_scale (k,) for k={k} indices, got "
                 f"{np.shape(self.world_from_cam)} and {np.shape(self.light_scale)}"
             )
+        if self.conditions is not None:
+            conds = tuple(self.conditions)
+            if len(conds) != k or not all(isinstance(c, RenderConditions) for c in conds):
+                raise ValueError(f"FrameJob conditions must be None or {k} RenderConditions, got {len(conds)} items")
+            if any(c.light_scale != float(s) for c, s in zip(conds, self.light_scale)):
+                raise ValueError("FrameJob conditions' light scales must equal light_scale")
+            object.__setattr__(self, "conditions", conds)
 
     def __len__(self) -> int:
         return len(self.indices)
@@ -198,7 +209,10 @@ def render_frames(
         index = int(index)
         if hook is not None:
             hook(index)
-        out = renderer.render(scene, job.world_from_cam[k], depth=job.depth, light_scale=float(job.light_scale[k]))
+        if job.conditions is None:
+            out = renderer.render(scene, job.world_from_cam[k], depth=job.depth, light_scale=float(job.light_scale[k]))
+        else:
+            out = renderer.render(scene, job.world_from_cam[k], depth=job.depth, conditions=job.conditions[k])
         files = []
         if job.depth:
             rgb, d = out

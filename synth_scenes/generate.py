@@ -53,10 +53,10 @@ from .distance import distance_to_trajectory
 from .frames import FrameJob, depth_name, frame_name, render_frames
 from .geometry import intrinsics_from_fov
 from .ood import OOD_FAMILIES, axis_distance, get_ood_family, name_code
-from .partial import PartialDir, check_output_path
+from .partial import PartialDir, check_output_path, partial_path
 from .posefile import write_pose_file
 from .registry import make_scene
-from .safe_io import atomic_write_text, file_sha256
+from .safe_io import atomic_write_text, file_sha256, write_errors
 from .scene import Scene
 from .shards import (
     DEFAULT_CONNECT_TIMEOUT,
@@ -78,8 +78,10 @@ __all__ = [
     "plan_frames",
     "FramePlan",
     "Terminated",
+    "sigterm_as_interrupt",
     "MAX_FRAMES",
     "MAX_LEVELS",
+    "DEFAULT_SCENE_SEED",
     "GENERATOR_VERSION",
 ]
 
@@ -92,6 +94,9 @@ date. 2: name-derived seeds per OOD family and level, the new renderer."""
 MAX_FRAMES = 100_000
 """Most frames of one dataset (``frames`` × number of levels for ``ood``)."""
 MAX_LEVELS = 100
+DEFAULT_SCENE_SEED = 0
+"""The scene seed of every set that names none (``--scene-seed``): train, test and OOD sets then show one
+scene whatever their pose sampling ``seed``."""
 MAX_WORKERS = 256
 _CHUNK = 16  # frames per shard when the number of shards is left to the executor
 _EXECUTION_FIELDS = (
@@ -121,11 +126,15 @@ def _positive_int(name: str, value: Any, high: int) -> int:
 class GenerateConfig:
     """What to generate, and how.
 
-    ``family``/``params``/``scene_seed``/``lighting`` define the scene (``scene_seed=None``:
-    ``seed``); ``split`` is ``train`` (mapped trajectory), ``test`` (same path, new samples)
-    or ``ood`` (``ood`` family at ``levels``, default: the scene's levels for the family; ``frames``
-    is then per level). ``size`` is an int (square) or (width, height); ``yfov`` in degrees.
-    ``seed`` drives the pose sampling (train/test/ood streams differ).
+    ``family``/``params``/``scene_seed``/``lighting`` define the scene; ``split`` is ``train`` (mapped
+    trajectory), ``test`` (same path, new samples) or ``ood`` (``ood`` family at ``levels``, default: the
+    scene's levels for the family; ``frames`` is then per level). ``size`` is an int (square) or (width,
+    height); ``yfov`` in degrees. ``seed`` drives only the pose sampling (train/test/ood streams differ):
+    every set made with the default ``scene_seed`` shows the same scene, whatever its ``seed``, so a test
+    or OOD set pairs with its training set by keeping that set's ``scene_seed`` (``scene.seed`` in its
+    manifest). Earlier versions seeded the scene with ``seed`` where ``scene_seed`` was not given: such a
+    set's manifest records the scene seed it used (``scene.seed``), and passing it as ``scene_seed``
+    reproduces the set, config hash included.
 
     Execution fields (not part of the config hash, so they never change the result): ``workers``
     (local render processes, or CPUs of a Ray instance started here), ``executor`` (``"local"`` |
@@ -145,7 +154,7 @@ class GenerateConfig:
     size: int | tuple[int, int] = 128
     yfov: float = 70.0
     seed: int = 0
-    scene_seed: int | None = None
+    scene_seed: int = DEFAULT_SCENE_SEED
     lighting: str = "default"
     depth: bool = False
     workers: int = 1
@@ -217,8 +226,7 @@ class GenerateConfig:
                 raise ValueError(f"address must be 'auto' or HOST:PORT, got {self.address!r}")
         object.__setattr__(self, "connect_timeout", check_connect_timeout(self.connect_timeout))
         object.__setattr__(self, "seed", _nonneg_int("seed", self.seed, 2**63 - 1))
-        if self.scene_seed is not None:
-            object.__setattr__(self, "scene_seed", _nonneg_int("scene_seed", self.scene_seed, 2**63 - 1))
+        object.__setattr__(self, "scene_seed", _nonneg_int("scene_seed", self.scene_seed, 2**63 - 1))
         if not isinstance(self.out, (str, os.PathLike)) or not str(self.out):
             raise ValueError("out must be a directory path")
         self.scene_config()  # validates family, params and lighting
@@ -237,14 +245,12 @@ class GenerateConfig:
         return self.executor == "ray" or self.workers > 1
 
     def scene_config(self) -> SceneConfig:
-        seed = self.seed if self.scene_seed is None else self.scene_seed
-        return SceneConfig(self.family, dict(self.params), seed, self.lighting)
+        return SceneConfig(self.family, dict(self.params), self.scene_seed, self.lighting)
 
     def identity(self) -> dict[str, Any]:
         """The result-defining fields (JSON), hashed by :meth:`digest`."""
         d = {k: v for k, v in asdict(self).items() if k not in _EXECUTION_FIELDS}
         d["params"] = self.scene_config().resolved_params()
-        d["scene_seed"] = self.scene_config().seed
         d["levels"] = list(d["levels"]) if d["levels"] is not None else None
         d["size"] = [self.width, self.height]
         return d
@@ -279,13 +285,15 @@ GENERATE_PRESETS: dict[str, dict[str, Any]] = {
 
 @dataclass
 class FramePlan:
-    """Per-frame poses ``world_from_cam`` (N, 4, 4) and metadata (N,) before rendering."""
+    """Per-frame poses ``world_from_cam`` (N, 4, 4) and metadata (N,) before rendering; ``conditions``:
+    the frames' render conditions (``synth_scenes.image_ood.RenderConditions``; ``None``: clean renders)."""
 
     world_from_cam: np.ndarray
     ood_family: list[str]
     level: np.ndarray
     light_scale: np.ndarray
     split: str
+    conditions: list | None = None
 
     def __len__(self) -> int:
         return len(self.world_from_cam)
@@ -317,14 +325,15 @@ def plan_frames(cfg: GenerateConfig, scene: Scene) -> FramePlan:
     levels = cfg.levels if cfg.levels is not None else scene.default_levels(family.name)
     if n * len(levels) > MAX_FRAMES:
         raise ValueError(f"frames x levels = {n} x {len(levels)} exceeds the maximum of {MAX_FRAMES} frames")
-    chunks, lv, ls = [], [], []
+    chunks, lv, ls, conds = [], [], [], []
     for level in levels:
         rng = _stream(cfg, _level_code(level))
         chunks.append(scene.ood_poses(family.name, level, n, rng))
         lv.append(np.full(n, level))
         ls.append(np.full(n, scene.ood_light_scale(family.name, level)))
+        conds += family.frame_conditions(level, n, cfg.seed)
     return FramePlan(
-        np.concatenate(chunks), [family.name] * (n * len(levels)), np.concatenate(lv), np.concatenate(ls), "ood"
+        np.concatenate(chunks), [family.name] * (n * len(levels)), np.concatenate(lv), np.concatenate(ls), "ood", conds
     )
 
 
@@ -333,7 +342,7 @@ def plan_frames(cfg: GenerateConfig, scene: Scene) -> FramePlan:
 
 def _manifest(cfg: GenerateConfig, scene: Scene, plan: FramePlan, dist_m, dist_deg) -> dict[str, Any]:
     K = intrinsics_from_fov(cfg.width, cfg.height, cfg.yfov)
-    ood_distance = axis_distance(plan.ood_family, dist_m, dist_deg, plan.light_scale)
+    ood_distance = axis_distance(plan.ood_family, dist_m, dist_deg, plan.light_scale, plan.level)
     frames = [
         {
             "name": frame_name(i),
@@ -345,6 +354,7 @@ def _manifest(cfg: GenerateConfig, scene: Scene, plan: FramePlan, dist_m, dist_d
             "light_scale": float(plan.light_scale[i]),
             "ood_distance": float(ood_distance[i]),
             "world_from_cam": plan.world_from_cam[i].tolist(),
+            **(plan.conditions[i].record() if plan.conditions else {}),
         }
         for i in range(len(plan))
     ]
@@ -421,8 +431,9 @@ def _check_existing(out: Path, cfg: GenerateConfig) -> bool:
 
 
 @contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    """Turn SIGTERM into :class:`Terminated` while generating (main thread, default handler only)."""
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Turn SIGTERM into :class:`Terminated` in the block (main thread, default handler only), so that
+    ``finally`` blocks run and temporary files go (generation here, the benchmark's cells in reloc)."""
     if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGTERM) not in (
         signal.SIG_DFL,
         None,
@@ -449,6 +460,9 @@ def _sigterm_as_interrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, old)
 
 
+_sigterm_as_interrupt = sigterm_as_interrupt  # its name in the tests
+
+
 # ---------------------------------------------------------------------- rendering
 
 
@@ -462,6 +476,7 @@ def _job(cfg: GenerateConfig, scene: Scene, plan: FramePlan, indices: np.ndarray
         indices=indices,
         world_from_cam=plan.world_from_cam[indices],
         light_scale=plan.light_scale[indices],
+        conditions=None if plan.conditions is None else tuple(plan.conditions[i] for i in indices),
     )
 
 
@@ -556,7 +571,8 @@ def generate_dataset(cfg: GenerateConfig, *, on_frame: Callable[[int, int], None
     scene = make_scene(cfg.scene_config())
     plan = plan_frames(cfg, scene)  # every level checked before anything is written
     dist_m, dist_deg = distance_to_trajectory(plan.world_from_cam, scene.reference_trajectory())
-    with _sigterm_as_interrupt(), PartialDir(out, cfg.digest()) as part:
+    # a full disk or an unwritable output: OutputWriteError naming the path (the partial directory stays)
+    with write_errors(partial_path(out)), sigterm_as_interrupt(), PartialDir(out, cfg.digest()) as part:
         if _check_existing(out, cfg):  # another process may have finished it while we planned
             return out
         n = len(plan)

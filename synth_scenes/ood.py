@@ -1,7 +1,7 @@
 """Out-of-distribution (OOD) families as data, defined once for generation, evaluation and the env.
 
-An :class:`OODFamily` says what one graded OOD axis is: how a level maps to a camera pose or a
-light scale, which level is in distribution, the default levels, the per-frame distance along
+An :class:`OODFamily` says what one graded OOD axis is: how a level maps to a camera pose, a
+light scale or an image effect (its :meth:`OODFamily.conditions`), which level is in distribution, the default levels, the per-frame distance along
 the axis and its unit, and a seed code derived from the name (so adding a family never changes
 the samples of another). :data:`OOD_FAMILIES` holds the registered ones, in a fixed order:
 
@@ -13,22 +13,25 @@ the samples of another). :data:`OOD_FAMILIES` holds the registered ones, in a fi
 | ``pitch`` | offset | up/down tilt, radians | 0 | ``distance_deg`` (deg) |
 | ``light`` | light | light scale in (0, 1] (``"scale"``) | 1 | ``|ln light_scale|`` |
 | ``unseen`` | region | metres beyond the mapped extent | 0 | ``distance_m`` (m) |
+| one per :data:`synth_scenes.image_ood.IMAGE_EFFECTS` | image | the effect's level (its unit) | 0 | the level |
 
 ``distance_m`` / ``distance_deg`` are :func:`synth_scenes.distance_to_trajectory`'s outputs. Offset
 levels are magnitudes: scenes draw a random sign per pose and call :meth:`OODFamily.apply` with the
-signed level. Frames outside any OOD set (train and test frames) carry ``ood_family == "none"``,
+signed level. Image families are in-distribution poses rendered with an image-space effect (see
+:mod:`synth_scenes.image_ood`): a new one is one :class:`~synth_scenes.image_ood.ImageEffect` entry there.
+Frames outside any OOD set (train and test frames) carry ``ood_family == "none"``,
 which :func:`ood_labels` and :func:`axis_distance` treat as in distribution (see :data:`NOT_OOD`).
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .image_ood import IMAGE_EFFECTS, RenderConditions, frame_seed, name_code
 from .lighting import check_light_scale
 from .trajectory import PathPoints
 
@@ -43,22 +46,20 @@ __all__ = [
     "name_code",
 ]
 
-OOD_KINDS = ("offset", "region", "light")
+OOD_KINDS = ("offset", "region", "light", "image")
 """``offset``: a signed offset from a mapped pose; ``region``: poses beyond the mapped extent;
-``light``: in-distribution poses rendered with scaled lighting."""
+``light``: in-distribution poses rendered with scaled lighting; ``image``: in-distribution poses with
+an image-space effect applied to the render."""
 
 _OFFSET_AXES = ("lateral", "vertical", "yaw", "pitch")
 _LEVEL_UNITS = ("m", "rad", "scale")
 _DISTANCE_UNITS = ("m", "deg", "|ln s|")
+_IMAGE_UNITS = tuple(dict.fromkeys(e.unit for e in IMAGE_EFFECTS.values()))
+"""Units of image families (level and distance alike): those of the registered effects."""
 _ATOL = 1e-9  # levels closer than this to the in-distribution level are in distribution
 
 NOT_OOD = frozenset({"none", "test", "train", ""})
 """``ood_family`` values of frames outside any OOD set (never OOD, distance 0)."""
-
-
-def name_code(name: str) -> int:
-    """A stable 32-bit code of ``name``: the first 4 bytes of its SHA-256 (big-endian)."""
-    return int.from_bytes(hashlib.sha256(name.encode("utf-8")).digest()[:4], "big")
 
 
 @dataclass(frozen=True)
@@ -78,6 +79,8 @@ class OODFamily:
             (yaw, pitch: levels are radians, distances degrees) or ``"|ln s|"`` (light).
         offset_axis: for ``kind == "offset"``: ``"lateral"`` (along the path's lateral unit
             vector), ``"vertical"``, ``"yaw"`` or ``"pitch"``; ``None`` otherwise.
+        effect: for ``kind == "image"``: the name of its :data:`~synth_scenes.image_ood.IMAGE_EFFECTS`
+            entry (levels, unit and distance are the effect's level); ``None`` otherwise.
     """
 
     name: str
@@ -88,6 +91,7 @@ class OODFamily:
     default_levels: tuple[float, ...]
     distance_unit: str
     offset_axis: str | None = None
+    effect: str | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.isidentifier():
@@ -96,10 +100,15 @@ class OODFamily:
             raise ValueError(f"OOD family name {self.name!r} is reserved for non-OOD frames ({sorted(NOT_OOD)})")
         if self.kind not in OOD_KINDS:
             raise ValueError(f"OOD family kind must be one of {OOD_KINDS}, got {self.kind!r}")
-        if self.unit not in _LEVEL_UNITS:
-            raise ValueError(f"OOD family unit must be one of {_LEVEL_UNITS}, got {self.unit!r}")
-        if self.distance_unit not in _DISTANCE_UNITS:
-            raise ValueError(f"OOD distance_unit must be one of {_DISTANCE_UNITS}, got {self.distance_unit!r}")
+        units, distance_units = (
+            (_IMAGE_UNITS, _IMAGE_UNITS) if self.kind == "image" else (_LEVEL_UNITS, _DISTANCE_UNITS)
+        )
+        if self.unit not in units:
+            raise ValueError(f"OOD family unit must be one of {units} for kind {self.kind!r}, got {self.unit!r}")
+        if self.distance_unit not in distance_units:
+            raise ValueError(
+                f"OOD distance_unit must be one of {distance_units} for kind {self.kind!r}, got {self.distance_unit!r}"
+            )
         if (self.kind == "offset") != (self.offset_axis is not None) or (
             self.offset_axis is not None and self.offset_axis not in _OFFSET_AXES
         ):
@@ -108,6 +117,13 @@ class OODFamily:
             )
         if (self.kind == "light") != (self.unit == "scale"):
             raise ValueError(f"unit 'scale' goes with kind 'light' only (family {self.name!r})")
+        if (self.kind == "image") != (self.effect is not None) or (
+            self.effect is not None and (self.effect not in IMAGE_EFFECTS or self.distance_unit != self.unit)
+        ):
+            raise ValueError(
+                f"effect must name one of {list(IMAGE_EFFECTS)} (distance_unit = unit) for kind 'image' only, "
+                f"got {self.effect!r} (family {self.name!r})"
+            )
         object.__setattr__(self, "in_distribution_level", self.check_level(self.in_distribution_level))
         levels = tuple(self.check_level(v) for v in self.default_levels)
         if not levels or not self.is_in_distribution(levels[0]):
@@ -123,11 +139,14 @@ class OODFamily:
         return name_code(self.name)
 
     def check_level(self, level: float) -> float:
-        """``level`` as a float, or ``ValueError``: light needs (0, 1], the others a finite number >= 0."""
+        """``level`` as a float, or ``ValueError``: light needs (0, 1], an image family its effect's
+        range, the others a finite number >= 0."""
         if isinstance(level, bool) or not isinstance(level, (int, float, np.integer, np.floating)):
             raise ValueError(f"{self.name} level must be a number, got {_one_line(level)}")
         if self.kind == "light":
             return check_light_scale(level)
+        if self.kind == "image":
+            return IMAGE_EFFECTS[self.effect].check_level(level)
         value = float(level)
         if not math.isfinite(value) or value < 0:
             raise ValueError(f"{self.name} level must be a finite number >= 0 ({self.unit}), got {level!r}")
@@ -143,9 +162,26 @@ class OODFamily:
         level = self.check_level(level)
         return level if self.kind == "light" else 1.0
 
+    def conditions(self, level: float, seed: int = 0) -> RenderConditions:
+        """The :class:`~synth_scenes.image_ood.RenderConditions` of a frame at ``level``: the light scale
+        for ``light``, the effect at ``level`` with the frame's ``seed`` for ``image``, else the clean render."""
+        level = self.check_level(level)
+        if self.kind == "image":
+            return RenderConditions(effect=self.effect, level=level, seed=seed)
+        return RenderConditions(light_scale=self.light_scale(level))
+
+    def frame_conditions(self, level: float, n: int, *codes: int) -> list[RenderConditions]:
+        """:meth:`conditions` of ``n`` frames at ``level``; frame ``j``'s seed is
+        ``frame_seed(*codes, seed_code, code of the level's value, j)`` (``codes``: e.g. the dataset
+        seed), so it depends on the family's name, the level and the frame, never on list positions."""
+        level = self.check_level(level)
+        level_code = name_code(float(level).hex())
+        return [self.conditions(level, frame_seed(*codes, self.seed_code, level_code, j)) for j in range(int(n))]
+
     def level_distance(self, level: float | np.ndarray) -> np.ndarray:
         """Nominal distance of ``level`` from the in-distribution level, in :attr:`distance_unit`
-        (metres; degrees for radian levels; ``|ln s|`` for light). 0 at the in-distribution level."""
+        (metres; degrees for radian levels; ``|ln s|`` for light; the level's unit for image families).
+        0 at the in-distribution level."""
         lv = np.asarray(level, dtype=float)
         if self.kind == "light":
             return np.abs(np.log(lv))
@@ -185,9 +221,14 @@ class OODFamily:
             pitch += lv
         return PathPoints(pos, yaw, pitch, points.lateral)
 
-    def distance(self, *, distance_m, distance_deg, light_scale) -> np.ndarray:
+    def distance(self, *, distance_m, distance_deg, light_scale, level=None) -> np.ndarray:
         """Per-frame distance (N,) along this axis, in :attr:`distance_unit`: ``distance_m`` (m),
-        ``distance_deg`` (deg) or ``|ln light_scale|``; inputs are (N,) arrays or scalars."""
+        ``distance_deg`` (deg), ``|ln light_scale|`` or, for image families, :meth:`level_distance` of
+        ``level`` (needed there); inputs are (N,) arrays or scalars."""
+        if self.kind == "image":
+            if level is None:
+                raise ValueError(f"the distance along image family {self.name!r} needs the frames' level")
+            return self.level_distance(level)
         if self.distance_unit == "m":
             return np.asarray(distance_m, dtype=float)
         if self.distance_unit == "deg":
@@ -249,9 +290,16 @@ OOD_FAMILIES: dict[str, OODFamily] = {
             (0.0, 1.0, 2.0, 4.0, 8.0),
             "m",
         ),
+        *(
+            OODFamily(
+                e.name, "image", e.unit, e.description, e.in_distribution_level, e.default_levels, e.unit, None, e.name
+            )
+            for e in IMAGE_EFFECTS.values()
+        ),
     )
 }
-"""Registered OOD families, in order: lateral, height, yaw, pitch, light, unseen."""
+"""Registered OOD families, in order: lateral, height, yaw, pitch, light, unseen, then one per image
+effect of :data:`~synth_scenes.image_ood.IMAGE_EFFECTS`."""
 
 
 def get_ood_family(name: str) -> OODFamily:
@@ -297,20 +345,24 @@ def ood_labels(ood_family: Sequence[str], level: Sequence[float]) -> np.ndarray:
     return out
 
 
-def axis_distance(ood_family: Sequence[str], distance_m, distance_deg, light_scale) -> np.ndarray:
+def axis_distance(ood_family: Sequence[str], distance_m, distance_deg, light_scale, level=None) -> np.ndarray:
     """(N,) float: each frame's distance along its own family's axis (:meth:`OODFamily.distance`),
     0 for frames outside any OOD set (``"none"``, ``"test"``, ``"train"``, ``""``).
 
-    ``distance_m``, ``distance_deg``, ``light_scale``: (N,) arrays (or scalars)."""
+    ``distance_m``, ``distance_deg``, ``light_scale``, ``level``: (N,) arrays (or scalars); ``level``
+    is needed only where an image family is present."""
     uniq, inv = _family_index(ood_family)
     n = len(inv)
     d_m = np.broadcast_to(np.asarray(distance_m, dtype=float), (n,))
     d_deg = np.broadcast_to(np.asarray(distance_deg, dtype=float), (n,))
     ls = np.broadcast_to(np.asarray(light_scale, dtype=float), (n,))
+    lv = None if level is None else np.broadcast_to(np.asarray(level, dtype=float), (n,))
     out = np.zeros(n)
     for k, name in enumerate(uniq):
         if name in NOT_OOD:
             continue
         sel = inv == k
-        out[sel] = get_ood_family(name).distance(distance_m=d_m[sel], distance_deg=d_deg[sel], light_scale=ls[sel])
+        out[sel] = get_ood_family(name).distance(
+            distance_m=d_m[sel], distance_deg=d_deg[sel], light_scale=ls[sel], level=None if lv is None else lv[sel]
+        )
     return out

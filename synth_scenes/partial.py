@@ -32,7 +32,7 @@ from typing import Any
 
 from .dataset import DEPTH_DIR, IMAGES_DIR
 from .frames import FRAME_RECORDS, append_records, depth_name, frame_name, matching_sha256, read_records, record_line
-from .safe_io import atomic_write_text, read_text
+from .safe_io import atomic_write_text, read_text, write_errors
 
 __all__ = [
     "OutputInUse",
@@ -53,6 +53,7 @@ PARTIAL_MARKER = "partial.json"
 SHARDS_DIR = "shards"
 _PARTIAL_FORMAT = "synth_scenes.partial"
 _PID_SUFFIX = re.compile(r"\.(?:tmp|old)-(\d+)$")
+_TMP_FILE = re.compile(r"\.tmp-(\d+)(?:\.[^.]*)?$")  # safe_io.atomic_path's, with or without a suffix
 
 
 class OutputInUse(ValueError):
@@ -147,11 +148,11 @@ def clean_stale(out: Path) -> list[Path]:
 
 
 def _remove_stray_tmp_files(folder: Path) -> None:
-    """Delete temporary files (``.NAME.tmp-<pid>``) of dead processes in ``folder``."""
+    """Delete temporary files (``.NAME[.<random>].tmp-<pid>[SUFFIX]``) of dead processes in ``folder``."""
     if not folder.is_dir():
         return
     for p in folder.iterdir():
-        m = _PID_SUFFIX.search(p.name)
+        m = _TMP_FILE.search(p.name)
         if m is not None and p.name.startswith(".") and not pid_alive(int(m.group(1))):
             p.unlink(missing_ok=True)
 
@@ -254,7 +255,8 @@ class PartialDir:
                 )
                 for child in p.iterdir():
                     shutil.rmtree(child) if child.is_dir() and not child.is_symlink() else child.unlink()
-        p.mkdir(parents=True, exist_ok=True)
+        with write_errors(p):
+            p.mkdir(parents=True, exist_ok=True)
         atomic_write_text(
             p / PARTIAL_MARKER,
             json.dumps({"format": _PARTIAL_FORMAT, "config_hash": self.config_hash}) + "\n",
@@ -291,10 +293,11 @@ class PartialDir:
                 len(skipped),
                 _some(skipped),
             )
-        append_records(self.path, [record_line(name, *records[name]) for _, name in moves])
-        for f, name in moves:
-            (self.path / name).parent.mkdir(exist_ok=True)
-            os.replace(f, self.path / name)
+        with write_errors(self.path):
+            append_records(self.path, [record_line(name, *records[name]) for _, name in moves])
+            for f, name in moves:
+                (self.path / name).parent.mkdir(exist_ok=True)
+                os.replace(f, self.path / name)
         shutil.rmtree(shard, ignore_errors=True)
         return sum(name.startswith(f"{IMAGES_DIR}/") for _, name in moves)
 
@@ -349,11 +352,16 @@ class PartialDir:
                 logger.info("merged %d frames from %s", n, shard)
 
     def publish(self) -> Path:
-        """Drop the bookkeeping (marker, frame records, shard folder) and rename the directory to ``DIR``."""
-        (self.path / PARTIAL_MARKER).unlink(missing_ok=True)
-        (self.path / FRAME_RECORDS).unlink(missing_ok=True)
+        """Rename the directory to ``DIR``, then drop the bookkeeping (marker, frame records, shard folder).
+
+        The rename comes first: if it fails (a full disk, no permission), the partial directory is left
+        exactly as it was, so a rerun resumes it. (A process killed between the two leaves the two small
+        bookkeeping files in ``DIR``, which readers ignore.)"""
         shutil.rmtree(self.shard_root(), ignore_errors=True)
-        publish(self.path, self.out)
+        with write_errors(self.out):
+            publish(self.path, self.out)
+        (self.out / PARTIAL_MARKER).unlink(missing_ok=True)
+        (self.out / FRAME_RECORDS).unlink(missing_ok=True)
         return self.out
 
 

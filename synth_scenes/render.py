@@ -13,6 +13,12 @@ that config and every :class:`Renderer`; :meth:`Renderer.render_many` equals N c
 :meth:`Renderer.render`. The two backends' pixels differ from each other (see
 ``examples/bench_render.py``).
 
+Render conditions: besides the pose, a frame's pixels depend on its light scale and, optionally, an
+image-space effect (:class:`~synth_scenes.image_ood.RenderConditions`, given as ``conditions=``). The
+backends render the clean image with the light scale; the effect is then applied to the output image
+(:func:`~synth_scenes.image_ood.apply_effect`), the same function for both backends. An effect that
+needs depth gets it from the backend even when ``depth=False`` (the RGB does not depend on it).
+
 Camera: ``world_from_cam`` (4, 4), OpenGL axes (x right, y up, looking along -z), world y up.
 ``depth`` is the z-depth along the optical axis in metres (0 where nothing was hit).
 """
@@ -25,6 +31,7 @@ import numpy as np
 
 from .geometry import intrinsics_from_fov
 from .gl import RenderingUnavailable
+from .image_ood import EffectContext, RenderConditions, apply_effect
 from .lighting import check_light_scale
 from .pbr import pyrender_backend
 from .raster import lean_rasterizer
@@ -74,6 +81,19 @@ def _check_light_scales(light_scale, n: int) -> np.ndarray:
     return np.array([check_light_scale(s) for s in arr])
 
 
+def _check_conditions(conditions, light_scale, n: int) -> list[RenderConditions]:
+    """One :class:`RenderConditions` or a sequence of N -> a list of N (``light_scale`` must stay 1.0)."""
+    if np.ndim(light_scale) != 0 or float(light_scale) != 1.0:
+        raise ValueError("give the light scale inside conditions (RenderConditions.light_scale), not both")
+    if isinstance(conditions, RenderConditions):
+        return [conditions] * n
+    items = list(conditions) if isinstance(conditions, (list, tuple, np.ndarray)) else None
+    if items is None or len(items) != n or not all(isinstance(c, RenderConditions) for c in items):
+        got = len(items) if items is not None else type(conditions).__name__
+        raise ValueError(f"conditions must be a RenderConditions or a sequence of {n} of them, got {got}")
+    return items
+
+
 class Renderer:
     """Renders ``width × height`` RGB (uint8) and optional depth (float32, metres) images.
 
@@ -95,36 +115,64 @@ class Renderer:
     def __repr__(self) -> str:
         return f"Renderer({self.width}, {self.height}, yfov_deg={self.yfov_deg}, backend={self.backend!r})"
 
-    def _draw(self, scene: Scene, poses: np.ndarray, light_scale, depth: bool):
+    def _draw(self, scene: Scene, poses: np.ndarray, light_scale, depth: bool, conditions=None):
         if not isinstance(scene, Scene):
             raise ValueError(f"render needs a synth_scenes Scene, got {type(scene).__name__}")
-        scales = _check_light_scales(light_scale, len(poses))
+        if conditions is None:
+            conds = None
+            scales = _check_light_scales(light_scale, len(poses))
+        else:
+            conds = _check_conditions(conditions, light_scale, len(poses))
+            scales = np.array([c.light_scale for c in conds], dtype=float)
         if len(poses) == 0:
             rgb = np.empty((0, self.height, self.width, 3), dtype=np.uint8)
             return rgb, (np.empty((0, self.height, self.width), dtype=np.float32) if depth else None)
         backend = _BACKEND_FACTORIES[self.backend]()
-        return backend.render(scene, poses, self.width, self.height, self.yfov_deg, scales, bool(depth))
+        if conds is None or not any(c.has_effect for c in conds):
+            return backend.render(scene, poses, self.width, self.height, self.yfov_deg, scales, bool(depth))
+        need_depth = bool(depth) or any(c.needs_depth for c in conds)
+        rgb, z = backend.render(scene, poses, self.width, self.height, self.yfov_deg, scales, need_depth)
+        for i, c in enumerate(conds):  # the image effects, on the output images
+            ctx = EffectContext(None if z is None else z[i], poses[i], self.K, c.light_scale)
+            rgb[i], zi = apply_effect(rgb[i], c, ctx)
+            if depth and zi is not None:
+                z[i] = zi
+        return rgb, (z if depth else None)
 
-    def render(self, scene: Scene, world_from_cam, depth: bool = False, light_scale: float = 1.0):
+    def render(
+        self,
+        scene: Scene,
+        world_from_cam,
+        depth: bool = False,
+        light_scale: float = 1.0,
+        conditions: RenderConditions | None = None,
+    ):
         """Render ``scene`` from ``world_from_cam`` (4, 4).
 
         Returns ``rgb`` uint8 (H, W, 3), or ``(rgb, depth)`` with depth float32 (H, W) in
-        metres if ``depth=True``. ``light_scale`` in (0, 1] dims every light.
+        metres if ``depth=True``. ``light_scale`` in (0, 1] dims every light; ``conditions``
+        (a :class:`~synth_scenes.image_ood.RenderConditions`) replaces it and adds an image effect.
         Raises :class:`RenderingUnavailable` if no GL platform works.
         """
         T = np.asarray(world_from_cam, dtype=float)
         if T.shape != (4, 4):
             raise ValueError(f"world_from_cam must have shape (4, 4), got {T.shape}")
-        rgb, z = self._draw(scene, _check_poses(T[None]), check_light_scale(light_scale), depth)
+        if conditions is None:
+            light_scale = check_light_scale(light_scale)
+        elif not isinstance(conditions, RenderConditions):
+            raise ValueError(f"conditions must be a RenderConditions, got {type(conditions).__name__}")
+        rgb, z = self._draw(scene, _check_poses(T[None]), light_scale, depth, conditions)
         return (rgb[0], z[0]) if depth else rgb[0]
 
-    def render_many(self, scene: Scene, world_from_cam, depth: bool = False, light_scale=1.0):
+    def render_many(self, scene: Scene, world_from_cam, depth: bool = False, light_scale=1.0, conditions=None):
         """Render poses (N, 4, 4) in as few passes as the backend allows.
 
-        ``light_scale`` is a float or an (N,) array in (0, 1]. Returns rgb uint8 (N, H, W, 3)
-        [and depth float32 (N, H, W)], byte-identical to N calls of :meth:`render`.
+        ``light_scale`` is a float or an (N,) array in (0, 1]; ``conditions`` (one
+        :class:`~synth_scenes.image_ood.RenderConditions` or a sequence of N) replaces it and adds
+        the image effects. Returns rgb uint8 (N, H, W, 3) [and depth float32 (N, H, W)],
+        byte-identical to N calls of :meth:`render`.
         """
-        rgb, z = self._draw(scene, _check_poses(world_from_cam), light_scale, depth)
+        rgb, z = self._draw(scene, _check_poses(world_from_cam), light_scale, depth, conditions)
         return (rgb, z) if depth else rgb
 
 

@@ -33,6 +33,7 @@ import numpy as np
 import trimesh
 
 from . import meshes as M
+from .image_ood import RenderConditions
 from .lighting import LIGHTING_PRESETS, LightingPreset
 from .ood import get_ood_family
 from .params import SceneParams
@@ -277,19 +278,24 @@ class Scene:
         """Render-time light scale for an OOD condition: the level for ``light``, else 1."""
         return get_ood_family(ood_family).light_scale(level)
 
+    def ood_conditions(self, ood_family: str, level: float, seed: int = 0) -> RenderConditions:
+        """Render conditions of an OOD frame (:meth:`synth_scenes.ood.OODFamily.conditions`): the light
+        scale, or the image effect at ``level`` with the frame's ``seed``."""
+        return get_ood_family(ood_family).conditions(level, seed)
+
     def ood_poses(self, ood_family: str, level: float, n: int, rng: np.random.Generator) -> np.ndarray:
         """OOD poses (n, 4, 4) at ``level`` of ``ood_family``, always in free space.
 
         Offset families (lateral, height, yaw, pitch): test-path points offset by ``level`` with a
-        random sign (:meth:`synth_scenes.ood.OODFamily.apply`); light: in-distribution poses (use
-        :meth:`ood_light_scale` for the render-time scale); unseen: poses beyond the mapped extent
+        random sign (:meth:`synth_scenes.ood.OODFamily.apply`); light and image families: in-distribution
+        poses (use :meth:`ood_conditions` for the render conditions); unseen: poses beyond the mapped extent
         by ``level`` metres. The in-distribution level (0; light: 1) equals the test distribution.
         """
         family = get_ood_family(ood_family)
         n = _check_n(n)
         rng = _check_rng(rng)
         level = family.check_level(level)
-        if family.kind == "light":
+        if family.kind in ("light", "image"):
             return self.test_poses(n, rng)
         cap = self.max_level(family.name)
         if cap is not None and level > cap + 1e-9:

@@ -85,10 +85,11 @@ def numbing_experiment(
                 T = scene.ood_poses(axis, float(lv), cfg.numbing_frames, rng)
             except ValueError:
                 continue
-            ls = family.light_scale(float(lv))
-            images = renderer.render_many(scene, T, light_scale=ls)
+            conds = family.frame_conditions(float(lv), len(T))
+            images = renderer.render_many(scene, T, conditions=conds)
             d_m, d_deg = distance_to_trajectory(T, ref)
-            dist = family.distance(distance_m=d_m, distance_deg=d_deg, light_scale=np.full(len(T), ls))
+            ls = np.array([c.light_scale for c in conds])
+            dist = family.distance(distance_m=d_m, distance_deg=d_deg, light_scale=ls, level=np.full(len(T), float(lv)))
             dist_axis.append(float(np.mean(dist)))
             raw = extract_features(extractor, images) if extractor is not None else None
             for name, method in methods.items():

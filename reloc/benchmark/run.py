@@ -5,8 +5,11 @@
 Cells run in this process or as Ray tasks (:mod:`reloc.benchmark.executors`). Each cell's result is
 written atomically by the driver to ``out/cells/<family>_s<seed>.json`` as soon as it is done;
 a rerun with the same configuration skips finished cells (``resume``), so an interrupted run resumes
-where it stopped. The merge (:func:`merge`) reads the cells in the configuration's order, whatever
-order they finished in, so the results do not depend on how they were executed.
+where it stopped: SIGTERM is handled like Ctrl-C (:class:`~synth_scenes.generate.Terminated`, so no
+temporary file stays behind), and a full disk stops the run with an :class:`~reloc.io.OutputWriteError`
+naming the file, the finished cells kept. The merge (:func:`merge`) reads the cells in the
+configuration's order, whatever order they finished in, so the results do not depend on how they were
+executed; it replaces ``results.json`` and ``tables.md`` together.
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ from reloc.benchmark.config import BenchmarkConfig
 from reloc.benchmark.executors import Job, LocalExecutor, RayExecutor
 from reloc.benchmark.numbing import numbing_table, plot_numbing
 from reloc.benchmark.tables import format_tables, summarize
-from reloc.io import atomic_write_json, atomic_write_text, check_output_dir
+from reloc.io import atomic_paths, atomic_write_json, atomic_write_text, check_output_dir
+from synth_scenes.generate import sigterm_as_interrupt
 
 __all__ = ["main", "cell_path", "load_cell", "merge", "pending_cells"]
 
@@ -84,7 +88,6 @@ def merge(cfg: BenchmarkConfig, wall_seconds: float | None = None) -> Path:
         f"{cfg.backbone or 'preset'}{' (pretrained)' if cfg.pretrained else ''}{wall}.\n"
     )
     text = header + format_tables(summary, cells, cfg) + "\n" + (numbing_table(numbing) if numbing else "") + "\n"
-    atomic_write_text(out / "tables.md", text)
     results = {
         "config": cfg.to_dict(),
         "summary": summary,
@@ -93,7 +96,9 @@ def merge(cfg: BenchmarkConfig, wall_seconds: float | None = None) -> Path:
         "wall_seconds": wall_seconds,
         "cell_seconds": cell_seconds,
     }
-    atomic_write_json(out / "results.json", results)
+    with atomic_paths(out / "results.json", out / "tables.md", parents=True) as (results_tmp, tables_tmp):
+        atomic_write_json(results_tmp, results)
+        atomic_write_text(tables_tmp, text)
     logger.info("wrote %s and %s", out / "results.json", out / "tables.md")
     return out
 
@@ -119,5 +124,6 @@ def main(cfg: BenchmarkConfig, executor: LocalExecutor | RayExecutor | None = No
             atomic_write_json(out / "numbing.json", numbing)
         atomic_write_json(cell_path(out, job.family, job.seed), _strip(cell))
 
-    executor.run(jobs, write, progress=cfg.progress)
+    with sigterm_as_interrupt():
+        executor.run(jobs, write, progress=cfg.progress)
     return merge(cfg, time.perf_counter() - t0)

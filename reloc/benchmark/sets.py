@@ -2,8 +2,9 @@
 
 :func:`render_sets` renders, for one scene and seed, the training frames, the in-distribution test
 frames and every OOD axis at its default levels (the in-distribution level of each axis is the test set
-itself, so it is not rendered twice). Each frame's OOD family, level and distance along its axis come
-from :mod:`synth_scenes.ood`.
+itself, so it is not rendered twice). Each frame's OOD family, level, render conditions (light scale,
+image effect) and distance along its axis come from :mod:`synth_scenes.ood`; an image family's frame
+seeds come from one draw of ``rng`` (made only for image families, so the other sets never change).
 
 :func:`pixel_novelty` answers whether an axis's views differ from the mapped ones at all: for each
 evaluation frame the smallest mean absolute pixel difference to any training frame. In a periodic
@@ -13,13 +14,14 @@ method can detect them (AUROC 0.5 is the correct answer there): such an axis is 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from reloc.evaluation.axes import IN_DISTRIBUTION, FrameLabels
 from reloc.metrics import auroc
 from synth_scenes import Renderer, Scene, distance_to_trajectory, get_ood_family
+from synth_scenes.image_ood import RenderConditions
 
 __all__ = ["EvalFrames", "EvalSets", "render_sets", "pixel_novelty", "axis_novelty"]
 
@@ -27,12 +29,14 @@ __all__ = ["EvalFrames", "EvalSets", "render_sets", "pixel_novelty", "axis_novel
 @dataclass
 class EvalFrames:
     """Evaluation frames: ``world_from_cam`` (N, 4, 4), ``images`` uint8 (N, H, W, 3), ``labels``
-    (:class:`~reloc.evaluation.axes.FrameLabels`), ``light_scale`` (N,)."""
+    (:class:`~reloc.evaluation.axes.FrameLabels`), ``light_scale`` (N,), ``conditions``: the N frames'
+    :class:`~synth_scenes.image_ood.RenderConditions` (light scale and image effect)."""
 
     world_from_cam: np.ndarray
     images: np.ndarray
     labels: FrameLabels
     light_scale: np.ndarray
+    conditions: list[RenderConditions] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.world_from_cam)
@@ -61,30 +65,37 @@ def render_sets(
     train_T = scene.mapped_trajectory(train_frames, rng)
     train_img = renderer.render_many(scene, train_T)
     ref = scene.reference_trajectory()
-    parts: list[tuple[str, float, np.ndarray, float]] = [
-        (IN_DISTRIBUTION, 0.0, scene.test_poses(test_frames, rng), 1.0)
+    test_T = scene.test_poses(test_frames, rng)
+    parts: list[tuple[str, float, np.ndarray, list[RenderConditions]]] = [
+        (IN_DISTRIBUTION, 0.0, test_T, [RenderConditions()] * len(test_T))
     ]
     for name in ood_families:
         fam = get_ood_family(name)
         for level in scene.default_levels(name):
             if fam.is_in_distribution(level):
                 continue
-            parts.append((name, float(level), scene.ood_poses(name, level, ood_frames, rng), fam.light_scale(level)))
-    family, level, light, poses, images, distance = [], [], [], [], [], []
-    for name, lv, T, ls in parts:
+            T = scene.ood_poses(name, level, ood_frames, rng)
+            codes = (int(rng.integers(2**31)),) if fam.kind == "image" else ()
+            parts.append((name, float(level), T, fam.frame_conditions(level, len(T), *codes)))
+    family, level, light, conds, poses, images, distance = [], [], [], [], [], [], []
+    for name, lv, T, cs in parts:
         d_m, d_deg = distance_to_trajectory(T, ref)
-        scale = np.full(len(T), ls)
+        scale = np.array([c.light_scale for c in cs], dtype=float)
         family += [name] * len(T)
         level += [lv] * len(T)
         light.append(scale)
+        conds += cs
         poses.append(T)
-        images.append(renderer.render_many(scene, T, light_scale=ls))
+        images.append(renderer.render_many(scene, T, conditions=cs))
         if name == IN_DISTRIBUTION:
             distance.append(np.zeros(len(T)))
         else:
-            distance.append(get_ood_family(name).distance(distance_m=d_m, distance_deg=d_deg, light_scale=scale))
+            fam = get_ood_family(name)
+            distance.append(
+                fam.distance(distance_m=d_m, distance_deg=d_deg, light_scale=scale, level=np.full(len(T), lv))
+            )
     labels = FrameLabels.build(family, level, np.concatenate(distance))
-    frames = EvalFrames(np.concatenate(poses), np.concatenate(images), labels, np.concatenate(light))
+    frames = EvalFrames(np.concatenate(poses), np.concatenate(images), labels, np.concatenate(light), conds)
     return EvalSets(train_T, train_img, frames)
 
 

@@ -36,6 +36,7 @@ SYNTHETIC_ONLY = (
     "quick",
     "preset",
     "families",
+    "ood_families",
     "free_bits",
     "no_numbing",
     "backbones",
@@ -81,6 +82,14 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     lazy(p.add_argument("--out", help="output folder"), default=_benchmark_default("out", "out"))
     lazy(
         p.add_argument("--families", nargs="+", help="synthetic scene families"), default=_benchmark_default("families")
+    )
+    lazy(
+        p.add_argument(
+            "--ood-families",
+            nargs="+",
+            help="OOD families of every cell (synth_scenes.OOD_FAMILIES: pose, light and image kinds)",
+        ),
+        default=_benchmark_default("ood_families"),
     )
     lazy(
         p.add_argument("--seeds", nargs="+", type=int, help="training seeds, one cell each"),
@@ -155,7 +164,7 @@ def _executor_default(parameter: str) -> Any:
 
 
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("where the cells run (README, 'Scaling out')")
+    g = p.add_argument_group("where the cells run (docs/scaling.md)")
     lazy(
         g.add_argument("--executor", metavar="NAME", help="%(choices)s; ray: one task per cell"),
         choices=lambda: load("reloc.benchmark.executors").EXECUTORS,
@@ -195,7 +204,7 @@ def config_from_args(args: argparse.Namespace):
     over: dict = {}
     if args.out:
         over["out"] = args.out
-    for key in ("families", "seeds", "methods"):
+    for key in ("families", "ood_families", "seeds", "methods"):
         if getattr(args, key):
             over[key] = tuple(getattr(args, key))
     if args.iterations is not None:

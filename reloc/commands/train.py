@@ -3,6 +3,7 @@
 Examples::
 
     reloc train --data data/corridor/train --preset cpu --out outputs/corridor.pt
+    reloc train --data data/corridor/train --preset cpu --out outputs/corridor.pt --overwrite   # replace it
     reloc train --dataset 7scenes --root /data/7scenes --scene chess --preset cpu --out outputs/chess.pt
     reloc train --dataset cambridge --root /data/vapor_export --scene blue_chairs \\
         --dataset-option quaternion=world_from_cam --out outputs/blue_chairs.pt
@@ -11,12 +12,24 @@ Examples::
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 
-from reloc.commands._lazy import add_dataset_arguments, given, lazy, load, model_presets
+from reloc.commands._lazy import add_dataset_arguments, given, lazy, load, model_presets, show
 
 HELP = "train a CVAE (or another registered method) on a synth_scenes folder or a real dataset"
 
 CONFIG = "reloc.stages.train:TrainStageConfig"  # the defaults of the options passed on only when given
+
+
+def _preset_values(field: str) -> Callable[[], str]:
+    """Help text of an option that overrides TrainConfig ``field``: every preset's value, read from the presets."""
+
+    def text() -> str:
+        presets = load("reloc.config").PRESETS
+        values = ", ".join(f"{name} {show(getattr(p.train, field))}" for name, p in presets.items())
+        return f"the --preset's: {values}"
+
+    return text
 
 
 def _trainable_methods() -> list[str]:
@@ -27,16 +40,20 @@ def _trainable_methods() -> list[str]:
 def configure_parser(p: argparse.ArgumentParser) -> None:
     p.epilog = "Give --data DIR or --dataset KIND --root R --scene S [--split train]; see docs/datasets.md."
     p.add_argument("--data", help="synth_scenes dataset directory (the mapped trajectory)")
-    lazy(p.add_argument("--out", help="checkpoint path (.pt)"), default=CONFIG)
+    lazy(p.add_argument("--out", help="checkpoint path (.pt); an existing one needs --overwrite"), default=CONFIG)
+    p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint and its history")
     lazy(
         p.add_argument("--method", metavar="NAME", help="registered method to train: %(choices)s"),
         choices=_trainable_methods,
         default=CONFIG,
     )
     lazy(p.add_argument("--preset", help="named model/training preset"), default=CONFIG, known=model_presets)
-    p.add_argument("--iterations", type=int, help="override the preset's iteration count")
-    p.add_argument("--seed", type=int, help="training seed")
-    p.add_argument("--free-bits", type=float, help="free-bits floor on the KL (nats)")
+    lazy(p.add_argument("--iterations", type=int, help="training iterations"), default=_preset_values("iterations"))
+    lazy(p.add_argument("--seed", type=int, help="training seed"), default=_preset_values("seed"))
+    lazy(
+        p.add_argument("--free-bits", type=float, help="free-bits floor on the KL (nats)"),
+        default=_preset_values("free_bits"),
+    )
     p.add_argument("--pretrained", action="store_true", help="ImageNet weights for the backbone")
     p.add_argument("--model", nargs="*", metavar="KEY=VALUE", help="ModelConfig overrides, e.g. latent_dim=4")
     p.add_argument("--train", nargs="*", metavar="KEY=VALUE", help="TrainConfig overrides, e.g. mc_samples=32")
@@ -66,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
         train_overrides=train_over,
         method_options=parse_key_values(args.option, "--option"),
         progress=not args.no_progress,
+        overwrite=args.overwrite,
         **given(args, "out", "method", "preset", "device"),
     )
     print(stage.main(cfg))

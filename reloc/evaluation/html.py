@@ -1,8 +1,13 @@
 """One static HTML page per report: the tables and every figure embedded (no server, no external files).
 
 :func:`markdown_to_html` converts the small Markdown subset the tables use (headings, bold lines,
-pipe tables, paragraphs); :func:`report_html` assembles ``report.html`` of an evaluation report.
-Every string from the data (method and scene names, file names) is HTML-escaped.
+pipe tables, paragraphs); :func:`report_html` assembles ``report.html`` of an evaluation report: the
+tables, the AUROC of OOD detection per method and scene (:func:`auroc_table`, where labels exist) and
+the figures. Every string from the data (method and scene names, file names) is HTML-escaped.
+
+The page is built by these few functions rather than a template engine: it is one static document with
+no loops beyond rows and figures, and keeping it dependency-free keeps ``reloc evaluate`` installable
+with the core requirements only.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ from typing import Any
 
 from reloc.evaluation.tables import format_markdown
 
-__all__ = ["markdown_to_html", "report_html", "page"]
+__all__ = ["markdown_to_html", "report_html", "page", "auroc_table"]
 
 _STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2em; color: #222; max-width: 1400px; }
@@ -29,8 +34,13 @@ img { max-width: 420px; border: 1px solid #ddd; }
 
 
 def _inline(text: str) -> str:
-    out = html.escape(text.strip())
+    out = html.escape(text.strip()).replace("\\|", "|")  # a table cell's escaped pipe
     return re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", out)
+
+
+def _escape_cell(text: str) -> str:
+    """A name as a pipe-table cell: its pipes escaped (:func:`_cells` does not split there)."""
+    return str(text).replace("|", "\\|")
 
 
 def _cells(line: str) -> list[str]:
@@ -83,12 +93,37 @@ def _img(path: Path) -> str:
     )
 
 
+def auroc_table(results: Mapping[str, Mapping[str, Any]], scenes: Sequence[str]) -> str:
+    """Markdown table of ``auroc_ood`` (methods x scenes), "" where no scene has OOD labels; an undefined
+    AUROC (one class only) is a dash."""
+    shown = [s for s in scenes if any(s in r and "auroc_ood" in r[s] for r in results.values())]
+    if not shown:
+        return ""
+
+    def cell(m: Mapping[str, Any] | None) -> str:
+        v = None if m is None else m.get("auroc_ood")
+        return "–" if v is None or v != v else f"{float(v):.3f}"
+
+    lines = [
+        "## OOD detection: AUROC of the uncertainty (1 = every OOD frame ranked above every other, 0.5 = chance)",
+        "",
+        "| method | " + " | ".join(_escape_cell(s) for s in shown) + " |",
+        "|---|" + "---|" * len(shown),
+    ]
+    for method, per_scene in results.items():
+        lines.append(f"| {_escape_cell(method)} | " + " | ".join(cell(per_scene.get(s)) for s in shown) + " |")
+    return "\n".join(lines)
+
+
 def report_html(
     results: Mapping[str, Mapping[str, Any]], scenes: Sequence[str], root: Path, pictures: Mapping[str, Sequence[Path]]
 ) -> str:
     """``report.html``: the Markdown tables of the report and, per (method, scene), its figures (PNG files
     under ``root``, embedded as data URIs)."""
     body = [markdown_to_html(format_markdown(dict(results), list(scenes)))]
+    roc = auroc_table(results, scenes)
+    if roc:
+        body.append(markdown_to_html(roc))
     for label, paths in pictures.items():
         figs = [_img(p) for p in paths if Path(p).is_file()]
         if figs:

@@ -6,6 +6,8 @@
 * :func:`plot_sparsification`: mean remaining error vs fraction removed, method and oracle.
 * :func:`plot_trajectory`: top-down view; ground-truth camera centres as points, a segment from each
   prediction to its ground truth coloured cyan -> magenta by uncertainty, with a colour bar.
+* :func:`plot_roc`: ROC curves of OOD detection by the uncertainty (:func:`roc_curve`), one per method,
+  each labelled with its AUROC (:func:`reloc.metrics.auroc`, the area under that very curve).
 
 Figures are built with the object-oriented API on an Agg canvas (no pyplot, no global backend).
 """
@@ -13,6 +15,7 @@ Figures are built with the object-oriented API on an Agg canvas (no pyplot, no g
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -24,9 +27,17 @@ from matplotlib.figure import Figure
 from scipy.stats import rankdata
 
 from reloc.io import atomic_path
-from reloc.metrics import as_numpy, rescale_to_error, sparsification_curve
+from reloc.metrics import as_numpy, auroc, rescale_to_error, sparsification_curve
 
-__all__ = ["save_figure", "plot_uncertainty_vs_error", "plot_sparsification", "plot_trajectory", "top_down_axes"]
+__all__ = [
+    "save_figure",
+    "plot_uncertainty_vs_error",
+    "plot_sparsification",
+    "plot_trajectory",
+    "top_down_axes",
+    "roc_curve",
+    "plot_roc",
+]
 
 #: colour map of the trajectory plot: cyan (certain) -> magenta (uncertain)
 UNCERTAINTY_CMAP = "cool"
@@ -166,6 +177,52 @@ def plot_trajectory(
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel(f"world {_AXIS[a]} [m]")
     ax.set_ylabel(f"world {_AXIS[b]} [m]")
+    if title:
+        ax.set_title(title, fontsize=9)
+    return save_figure(fig, path)
+
+
+def roc_curve(scores: Any, is_positive: Any) -> tuple[np.ndarray, np.ndarray]:
+    """ROC curve of flagging as positive (OOD) every image whose score (uncertainty) reaches a threshold.
+
+    scores: (N,), higher = more likely positive; is_positive: (N,) bool, both classes present.
+    -> (fpr, tpr), each (K + 1,) from (0, 0) to (1, 1), one point per distinct score (tied scores are one
+    step, a diagonal segment), so its trapezoidal area is :func:`reloc.metrics.auroc`.
+    """
+    s = as_numpy(scores, "scores")
+    pos = np.asarray(is_positive, dtype=bool)
+    if pos.shape != s.shape:
+        raise ValueError(f"is_positive must have shape {s.shape}, got {pos.shape}")
+    n_pos = int(pos.sum())
+    n_neg = pos.size - n_pos
+    if n_pos == 0 or n_neg == 0:
+        raise ValueError(f"roc_curve needs both classes, got {n_pos} positives and {n_neg} negatives")
+    s, _ = plottable(s)
+    order = np.argsort(-s, kind="stable")
+    s, pos = s[order], pos[order]
+    last = np.r_[np.flatnonzero(np.diff(s) != 0), s.size - 1]  # the last index of each distinct score
+    tp = np.cumsum(pos)[last]
+    fp = (last + 1) - tp
+    return np.r_[0.0, fp / n_neg], np.r_[0.0, tp / n_pos]
+
+
+def plot_roc(curves: Mapping[str, tuple[Any, Any]], path: str | os.PathLike, *, title: str = "") -> Path:
+    """ROC curves of OOD detection, ``{label: (uncertainty (N,), is_ood (N,))}`` -> PNG at ``path``;
+    each legend entry gives the AUROC, and the diagonal is chance."""
+    if not curves:
+        raise ValueError("plot_roc needs at least one curve")
+    fig = _figure()
+    ax = fig.add_subplot()
+    for label, (uncertainty, is_ood) in curves.items():
+        fpr, tpr = roc_curve(uncertainty, is_ood)
+        ax.plot(fpr, tpr, lw=1.2, label=f"{label} (AUROC {auroc(uncertainty, np.asarray(is_ood, bool)):.3f})")
+    ax.plot([0, 1], [0, 1], ls="--", lw=1, color="0.5", label="chance (0.5)")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("false positive rate (in-distribution flagged)")
+    ax.set_ylabel("true positive rate (OOD flagged)")
+    ax.legend(loc="lower right", fontsize=7)
     if title:
         ax.set_title(title, fontsize=9)
     return save_figure(fig, path)

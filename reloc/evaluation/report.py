@@ -11,7 +11,9 @@ NaN (an undefined correlation) is written as ``null``. The per-image arrays are 
 they go to ``per_image/<method>/<scene>.csv``. Figures (``figures/<method>/<scene>_*.png``):
 ``scatter_translation``, ``scatter_rotation``, with a numbing threshold also
 ``scatter_translation_below_threshold`` and ``scatter_rotation_below_threshold``,
-``sparsification_translation``, ``sparsification_rotation`` and ``trajectory``.
+``sparsification_translation``, ``sparsification_rotation`` and ``trajectory``; per scene with both
+in-distribution and OOD frames, ``figures/roc/<scene>.png``: every method's ROC curve of OOD detection
+by its uncertainty, with its AUROC (also a table of ``report.html``).
 """
 
 from __future__ import annotations
@@ -125,6 +127,18 @@ def _figures(method: str, scene: str, m: dict[str, Any], fig_dir: Path) -> list[
     return out
 
 
+def _roc_figure(results: Results, scene: str, fig_dir: Path) -> Path | None:
+    """Every method's ROC curve on ``scene`` (those with both OOD and in-distribution frames), or None."""
+    curves = {}
+    for method, per_scene in results.items():
+        pi = per_scene.get(scene, {}).get("per_image", {})
+        if "is_ood" in pi and 0 < int(np.sum(pi["is_ood"])) < len(pi["is_ood"]):
+            curves[method] = (pi["uncertainty"], pi["is_ood"])
+    if not curves:
+        return None
+    return plots.plot_roc(curves, fig_dir / f"{slug(scene)}.png", title=f"OOD detection – {scene}")
+
+
 def write_report(
     results: Results,
     out_dir: str | os.PathLike,
@@ -159,6 +173,10 @@ def write_report(
                 )
                 if figures:
                     pictures[f"{method} – {scene}"] = _figures(method, scene, m, stage / "figures" / slug(method))
+        for scene in scenes if figures else ():
+            roc = _roc_figure(results, scene, stage / "figures" / "roc")
+            if roc is not None:
+                pictures[f"OOD detection – {scene}"] = [roc]
         atomic_write_text(stage / "report.html", report_html(results, scenes, stage, pictures))
         for src in sorted(p for p in stage.rglob("*") if p.is_file()):
             dst = out_dir / src.relative_to(stage)

@@ -5,7 +5,8 @@ Writes into ``out``: ``predictions.txt`` (the method's point estimate, lines ``i
 ``ground_truth.txt`` (the dataset's poses) and ``samples.npz`` (names, samples when the method has them,
 uncertainty and the method's extras such as the CVAE's ``score``), so that ``reloc evaluate-predictions
 --predictions OUT/predictions.txt --ground-truth OUT/ground_truth.txt --uncertainty OUT/uncertainty.txt``
-evaluates them. Works for any registered method's checkpoint.
+evaluates them. The four files are replaced together (none when a write fails, e.g. on a full disk).
+Works for any registered method's checkpoint.
 
 The images are the synth_scenes folder ``data`` or the dataset split ``dataset`` (:mod:`reloc.datasets`;
 its images are read once and fitted to the checkpoint model's ``resize_shorter`` square). Image names
@@ -25,7 +26,7 @@ from reloc.checkpoint import checkpoint_method_name, read_checkpoint
 from reloc.datasets import DatasetSpec, PoseDataset, open_dataset
 from reloc.datasets.pose_files import write_pose_file, write_uncertainty_file
 from reloc.datasets.synthetic import load_synthetic
-from reloc.io import atomic_savez, check_output_dir
+from reloc.io import atomic_paths, atomic_savez, check_output_dir
 from reloc.registry import get_method
 from reloc.runtime import pick_device, set_threads
 
@@ -95,15 +96,16 @@ def main(cfg: ScoreConfig) -> Path:
     gen = torch.Generator(device=device).manual_seed(cfg.seed)
     pred = method.predict(ds.images, n_samples=cfg.samples or cfg.n, generator=gen, progress=cfg.progress)
     uncertainty = pred.uncertainty.double().numpy()
-    out.mkdir(parents=True, exist_ok=True)
-    write_pose_file(out / "predictions.txt", names, pred.point.double().numpy())
-    write_pose_file(out / "ground_truth.txt", names, np.asarray(ds.world_from_cam, dtype=np.float64))
-    write_uncertainty_file(out / "uncertainty.txt", names, uncertainty)
     arrays = {"names": np.array(names), "uncertainty": uncertainty, **{k: v.numpy() for k, v in pred.extras.items()}}
     if pred.samples is not None:
         arrays["samples"] = pred.samples.numpy()
     if "score" in pred.extras:
         arrays["epistemic_score"] = pred.extras["score"].numpy()
-    atomic_savez(out / "samples.npz", **arrays)
+    files = [out / name for name in ("predictions.txt", "ground_truth.txt", "uncertainty.txt", "samples.npz")]
+    with atomic_paths(*files, parents=True) as (predictions, ground_truth, uncertainty_file, samples):  # all or none
+        write_pose_file(predictions, names, pred.point.double().numpy())
+        write_pose_file(ground_truth, names, np.asarray(ds.world_from_cam, dtype=np.float64))
+        write_uncertainty_file(uncertainty_file, names, uncertainty)
+        atomic_savez(samples, **arrays)
     logger.info("scored %d images with %s -> %s", len(names), method.name, out)
     return out

@@ -9,7 +9,8 @@ whose images are read once and fitted to the model's ``resize_shorter`` square
 (:meth:`reloc.datasets.PoseDataset.resized`).
 
 Writes ``out`` (the checkpoint) and ``out`` with suffix ``.history.json`` (the training history). The
-output paths are checked before anything is loaded or trained.
+output paths are checked before anything is loaded or trained: an existing checkpoint or history is
+refused (``ValueError``) unless ``overwrite``, as ``synth-scenes generate`` refuses an existing dataset.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import torch
 
 from reloc.config import get_preset, replace_checked
 from reloc.datasets import DatasetSpec, open_dataset
-from reloc.io import atomic_write_json, check_output_file, to_jsonable
+from reloc.io import OutputPathError, atomic_paths, atomic_write_json, check_output_file, to_jsonable
 from reloc.methods.base import make_method
 from reloc.registry import get_method
 from reloc.runtime import DistributedSession, distributed_session, set_threads
@@ -42,7 +43,8 @@ class TrainStageConfig:
     one of them) and write the checkpoint ``out`` (.pt).
 
     ``model_overrides`` / ``train_overrides``: ModelConfig / TrainConfig fields changed on top of the
-    preset (validated: an unknown key lists the valid ones); ``method_options``: the method's options.
+    preset (validated: an unknown key lists the valid ones); ``method_options``: the method's options;
+    ``overwrite``: replace an existing ``out`` (and its history) instead of refusing it.
     """
 
     data: str | None = None
@@ -55,6 +57,7 @@ class TrainStageConfig:
     device: str = "auto"
     progress: bool = True
     dataset: DatasetSpec | None = None
+    overwrite: bool = False
 
     def __post_init__(self) -> None:
         if (self.data is None) == (self.dataset is None):
@@ -78,6 +81,10 @@ def main(cfg: TrainStageConfig) -> Path:
     out = check_output_file(cfg.out, "checkpoint", suffix=".pt")
     history = out.with_suffix(".history.json")
     check_output_file(history, "training history")
+    if not cfg.overwrite:
+        for path, what in ((out, "checkpoint"), (history, "training history")):
+            if path.exists():
+                raise OutputPathError(f"{what} {path} exists; pass --overwrite to replace it, or choose another --out")
     with distributed_session(cfg.device) as session:
         return _train(cfg, out, history, session)
 
@@ -127,8 +134,9 @@ def _train(cfg: TrainStageConfig, out: Path, history: Path, session: Distributed
     if session.world > 1:
         meta["distributed"] = {"processes": session.world, "backend": torch.distributed.get_backend()}
     if session.is_main:  # one writer: rank 0, atomically
-        method.save(out, meta=to_jsonable(meta))
-        atomic_write_json(history, result.to_dict())
+        with atomic_paths(out, history) as (out_tmp, history_tmp):  # both files or neither (a full disk)
+            method.save(out_tmp, meta=to_jsonable(meta))
+            atomic_write_json(history_tmp, result.to_dict())
         logger.info("wrote %s and %s (%.1f ms/iter)", out, history, result.ms_per_iter)
     session.barrier()
     return out

@@ -6,7 +6,16 @@ import pytest
 from gymnasium import spaces
 
 from envs.actions import DISCRETE_MOTIONS
-from envs.agents import AGENTS, INVERSE_ACTION, RandomAgent, UncertaintySeekingAgent, make_agent
+from envs.agents import (
+    AGENTS,
+    INVERSE_ACTION,
+    OracleAgent,
+    RandomAgent,
+    UncertaintySeekingAgent,
+    make_agent,
+    steps_off_map,
+)
+from envs.vector import CVAERelocVectorEnv
 
 DISCRETE = spaces.Discrete(8)
 BOX = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
@@ -97,3 +106,43 @@ def test_bad_agent_arguments():
         RandomAgent(spaces.MultiBinary(3))
     with pytest.raises(ValueError, match=r"shape \(1,\) or \(K, 1\)"):
         RandomAgent(DISCRETE).predict({"uncertainty": np.zeros((2, 2))})
+
+
+def _steps_off_map(core, idx):
+    """Distance to the map in steps (the oracle's cost) of cameras ``idx``."""
+    return steps_off_map(core.world_from_cam(idx), core.mapped_reference, core.steps)
+
+
+@pytest.mark.parametrize("family", ["lateral", "yaw", "pitch"])
+def test_oracle_returns_every_default_start_to_the_map(tiny_checkpoint, family):
+    """From 8 seeded OOD starts of each undoable family, the oracle ends within the actions' resolution of
+    the map: at most half a move step off in translation and half a turn step off in yaw and in pitch
+    (0.5 + 0.71 steps in all); a random agent ends far further off."""
+    venv = CVAERelocVectorEnv(8, checkpoint=tiny_checkpoint, n_samples=4, m_samples=4, reward="uncertainty")
+    end = {}
+    try:
+        for name in ("oracle", "random"):
+            obs, _ = venv.reset(seed=list(range(100, 108)), options={"ood_family": family})
+            agent = OracleAgent(venv) if name == "oracle" else RandomAgent(DISCRETE, seed=0)
+            start = _steps_off_map(venv.core, np.arange(8))
+            starts = np.ones(8, bool)
+            for _ in range(12):
+                actions, _ = agent.predict(obs, episode_start=starts)
+                obs, *_ = venv.step(actions)
+                starts[:] = False
+            end[name] = _steps_off_map(venv.core, np.arange(8))
+    finally:
+        venv.close()
+    assert start.min() > 1.25 and end["oracle"].max() < 0.5 + 0.5 * np.sqrt(2), (start, end)
+    assert np.median(end["random"]) > np.median(end["oracle"]) + 0.5, end
+
+
+def test_oracle_needs_a_discrete_reloc_env(tiny_checkpoint):
+    with pytest.raises(ValueError, match="OracleAgent needs a CVAEReloc-v0 env"):
+        OracleAgent(object())
+    venv = CVAERelocVectorEnv(2, checkpoint=tiny_checkpoint, n_samples=4, m_samples=4, continuous=True)
+    try:
+        with pytest.raises(ValueError, match="OracleAgent needs the discrete env"):
+            OracleAgent(venv)
+    finally:
+        venv.close()

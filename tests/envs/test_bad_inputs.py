@@ -57,7 +57,11 @@ CONSTRUCTOR_CASES = [
     ({"step_cost": -0.1}, ValueError, "step_cost must be a finite number in [0, inf]"),
     ({"success_bonus": float("inf")}, ValueError, "success_bonus must be a finite number"),
     ({"uncertainty": "mc_dropout"}, ValueError, "uncertainty must be one of score, cycle, gap, exact"),
-    ({"reward": "fun"}, ValueError, "reward must be one of ['confident_correct', 'error', 'uncertainty'], got 'fun'"),
+    (
+        {"reward": "fun"},
+        ValueError,
+        "reward must be one of ['confident', 'confident_correct', 'error', 'uncertainty'], got 'fun'",
+    ),
     ({"include_image": "yes"}, ValueError, "include_image must be True or False, got 'yes'"),
     ({"continuous": 1}, ValueError, "continuous must be True or False, got 1"),
     ({"scene_seed": -1}, ValueError, "scene_seed must be an integer in [0, 2147483647]"),

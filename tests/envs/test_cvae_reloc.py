@@ -2,6 +2,7 @@
 
 import gc
 import math
+import os
 import warnings
 import weakref
 
@@ -104,8 +105,10 @@ def test_reset_options_place_the_camera(make_env):
 
 
 def test_default_start_draws_offset_families_of_synth_scenes(make_env):
-    """The default OOD start uses synth_scenes' OOD families of kind offset, at non-zero levels."""
-    assert DEFAULT_START_FAMILIES == tuple(n for n, f in OOD_FAMILIES.items() if f.kind == "offset")
+    """The default OOD start uses synth_scenes' OOD families of kind offset that the actions can undo, at
+    non-zero levels."""
+    offsets = tuple(n for n, f in OOD_FAMILIES.items() if f.kind == "offset")
+    assert DEFAULT_START_FAMILIES == tuple(n for n in offsets if n != "height")
     env = make_env()
     far = 0
     for seed in range(12):
@@ -284,3 +287,29 @@ def test_fused_backbone_is_the_default_and_matches_the_backbone_as_trained(tiny_
         ob, *_ = plain.step(t % 8)
     fused.close()
     plain.close()
+
+
+def test_check_env_passes_on_a_headless_machine(tiny_kwargs, monkeypatch, caplog):
+    """No screen and no SDL_VIDEODRIVER: check_env makes an env per declared render mode, "human"
+    included, and resets it; its window is drawn with SDL's dummy driver (never the EGL "offscreen"
+    one, which would break the views' renderer), and the views still render afterwards."""
+    pygame = pytest.importorskip("pygame")
+    for var in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER"):
+        monkeypatch.delenv(var, raising=False)
+    pygame.display.quit()  # as in a fresh process: SDL picks its driver at the next init
+    env = gym.make("CVAEReloc-v0", render_mode="rgb_array", **tiny_kwargs).unwrapped
+    assert "human" in env.metadata["render_modes"]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env, skip_render_check=False)
+    assert not [str(w.message) for w in caught if "pkg_resources" not in str(w.message)]
+    human = gym.make("CVAEReloc-v0", render_mode="human", **tiny_kwargs)
+    human.reset(seed=0)
+    assert pygame.display.get_driver() == "dummy"
+    assert "drawn with SDL's dummy video driver and not shown" in caplog.text
+    assert "SDL_VIDEODRIVER" not in os.environ  # set only while SDL started
+    human.close()
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (PANEL, 2 * PANEL, 3) and frame.std() > 0  # the renderer survived the window
+    env.close()

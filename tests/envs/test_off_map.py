@@ -1,7 +1,7 @@
 """With the bundled model, uncertainty rises away from the mapped trajectory (statistical tests).
 
 Measured on the bundled corridor CVAE (ImageNet EfficientNet-Lite0 features, landmarks 0, N = M = 32;
-see README "Uncertainty by distance"): the median uncertainty rises from about -3 nats on the map to the
+see docs/environment.md, "`make demo`"): the median uncertainty rises from about -3 nats on the map to the
 observation's clip (1e5) by yaw 0.4 rad, pitch 0.3 rad, a lateral offset of 0.5 m and light scale 0.15;
 height offsets move it in some placements only. (With the random-feature model of version 0.1 only yaw
 and darkness rose.)

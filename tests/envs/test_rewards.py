@@ -19,7 +19,7 @@ P = RewardParams(uncertainty_gain=0.5, step_cost=0.1, success_bonus=2.0)
 
 
 def test_builtin_rewards_are_registered_by_name():
-    assert {"confident_correct", "uncertainty", "error"} <= set(REWARDS)
+    assert {"confident_correct", "uncertainty", "confident", "error"} <= set(REWARDS)
     with pytest.raises(ValueError, match=r"reward must be one of \[.*'confident_correct'.*\], got 'nope'"):
         get_reward("nope")
 
@@ -36,6 +36,20 @@ def test_uncertainty_reward_never_terminates_and_ignores_ground_truth():
     r, term = get_reward("uncertainty")(s, P)
     np.testing.assert_allclose(r, [0.9, 0.9])
     assert not term.any()
+
+
+def test_confident_reward_ends_when_confident_and_ignores_ground_truth():
+    """confident: the uncertainty term, plus the bonus and the end where info["confident"]; success and the
+    error play no part."""
+    s = StepOutcome(
+        np.array([3.0, 3.0, 3.0]),
+        np.array([5.0, 5.0, 5.0]),
+        np.array([True, False, False]),  # success is ignored
+        {"confident": np.array([False, True, False]), "t_err_m": np.array([0.0, 99.0, 0.0])},
+    )
+    r, term = get_reward("confident")(s, P)
+    np.testing.assert_allclose(r, [0.9, 0.9 + 2.0, 0.9])
+    np.testing.assert_array_equal(term, [False, True, False])
 
 
 def test_error_reward_is_minus_the_translation_error():

@@ -18,7 +18,14 @@ from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.env_checker import check_env as sb3_check_env  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
 
-from envs.sb3 import CVAERelocExtractor, SB3VecEnv, make_sb3_vec_env, symlog  # noqa: E402  (needs stable-baselines3)
+from envs.sb3 import (  # noqa: E402  (needs stable-baselines3)
+    BOUNDED_KEYS,
+    BoundedObservation,
+    CVAERelocExtractor,
+    SB3VecEnv,
+    make_sb3_vec_env,
+    symlog,
+)
 
 FLOAT_ATOL = 5e-3  # batched vs batch-of-one rounding (see test_vector.py)
 
@@ -38,7 +45,7 @@ def test_sb3_check_env_passes(tiny_kwargs):
 def test_adapter_matches_dummy_vec_env_of_single_envs(tiny_kwargs):
     """SB3 semantics: same-step reset, terminal_observation, TimeLimit.truncated; same numbers as DummyVecEnv."""
     K, T = 3, 3
-    ours = make_sb3_vec_env(K, max_episode_steps=T, **tiny_kwargs)
+    ours = make_sb3_vec_env(K, max_episode_steps=T, bounded=False, **tiny_kwargs)
     dummy = DummyVecEnv(
         [lambda: gym.wrappers.TimeLimit(CVAERelocEnv(**tiny_kwargs), max_episode_steps=T) for _ in range(K)]
     )
@@ -99,6 +106,55 @@ def test_extractor_features_are_of_order_one(tiny_kwargs):
     np.testing.assert_allclose(symlog(torch.tensor([-1.0, 0.0, np.e - 1])).numpy(), [-np.log(2), 0.0, 1.0], atol=1e-6)
     with pytest.raises(ValueError, match="no image"):
         CVAERelocExtractor(CVAERelocEnv(include_image=True, **tiny_kwargs).observation_space)
+    env.close()
+
+
+def test_the_default_policy_gets_bounded_observations(tiny_kwargs):
+    """PPO("MultiInputPolicy", make_sb3_vec_env(...)) without policy_kwargs: SB3's default extractor only
+    flattens, so the adapter's default observation is already of order one -- also the terminal
+    observations SB3 bootstraps from, and at the non-finite score's observed value (710)."""
+    K, T = 2, 2
+    venv = make_sb3_vec_env(K, max_episode_steps=T, **tiny_kwargs)
+    assert isinstance(venv, BoundedObservation) and set(venv.observation_space.spaces) == BOUNDED_KEYS
+    model = PPO("MultiInputPolicy", venv, n_steps=4, batch_size=4, device="cpu", seed=0)
+    assert model.observation_space == venv.observation_space  # what the network is fed
+    for key, box in venv.observation_space.spaces.items():
+        assert np.all(np.abs(box.low) <= 7.0) and np.all(np.abs(box.high) <= 7.0), key  # even at 710
+    venv.seed(3)
+    seen, finals = [venv.reset()], []
+    for _ in range(T):
+        venv.step_async(np.zeros(K, dtype=int))
+        obs, _, dones, infos = venv.step_wait()
+        seen.append(obs)
+        finals += [i["terminal_observation"] for i in infos if "terminal_observation" in i]
+    assert len(finals) == K
+    for obs in [*seen, *({k: v[None] for k, v in f.items()} for f in finals)]:
+        for key, value in obs.items():
+            box = venv.observation_space[key]
+            assert value.shape[1:] == box.shape and np.all(value >= box.low) and np.all(value <= box.high), key
+    assert np.abs(seen[0]["centres"]).max() <= 1.0  # metres -> the scene box's [-1, 1]
+    raw = make_sb3_vec_env(K, max_episode_steps=T, bounded=False, **tiny_kwargs)
+    raw.seed(3)
+    np.testing.assert_array_equal(venv.transform(raw.reset())["centres"], seen[0]["centres"])
+    raw.close()
+    venv.close()
+
+
+def test_the_extractor_gives_the_same_features_on_either_observation(tiny_kwargs):
+    env = CVAERelocEnv(**tiny_kwargs)
+    raw_space = env.observation_space
+    venv = make_sb3_vec_env(1, **tiny_kwargs)
+    batch = {key: [] for key in raw_space.spaces}
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        for key in batch:
+            batch[key].append(obs[key])
+    raw = {key: np.stack(v) for key, v in batch.items()}
+    bounded = venv.transform(raw)
+    on_raw = CVAERelocExtractor(raw_space)({k: torch.as_tensor(v) for k, v in raw.items()})
+    on_bounded = CVAERelocExtractor(venv.observation_space)({k: torch.as_tensor(v) for k, v in bounded.items()})
+    torch.testing.assert_close(on_bounded, on_raw, rtol=0, atol=0)  # a policy trained either way sees the same
+    venv.close()
     env.close()
 
 

@@ -1,6 +1,6 @@
 """examples/bench_env.py: the targets' ratios are paired round by round, and the summary reports them.
 
-The benchmark itself is run by hand (its figures are in README's "Performance"); here only its arithmetic."""
+The benchmark itself is run by hand (its figures are in docs/performance.md); here only its arithmetic."""
 
 import sys
 from pathlib import Path

@@ -194,6 +194,8 @@ def test_options_not_given_leave_the_config_defaults(monkeypatch, tmp_path, caps
     args = build_parser().parse_args(["benchmark"])
     assert benchmark.config_from_args(args) == BenchmarkConfig.named("full")
     assert isinstance(benchmark.executor_from_args(args), LocalExecutor)
+    args = build_parser().parse_args(["benchmark", "--quick", "--ood-families", "yaw", "blur"])
+    assert benchmark.config_from_args(args) == BenchmarkConfig.named("quick").replace(ood_families=("yaw", "blur"))
     args = build_parser().parse_args(["benchmark", "--dataset", "7scenes", "--root", "r", "--scenes", "chess"])
     from reloc.benchmark.real import RealBenchmarkConfig
 

@@ -16,6 +16,18 @@ def test_presets_are_valid_and_named():
         get_preset("huge")
 
 
+def test_paper_cpu_presets_train_on_the_papers_schedule():
+    """'paper-cpu' is the paper's training (every TrainConfig field of 'paper') on cached frozen features;
+    'paper-cpu-mc8' differs from it only in the Monte Carlo sample count."""
+    paper, ours, mc8 = (get_preset(n) for n in ("paper", "paper-cpu", "paper-cpu-mc8"))
+    differ = {k for k, v in paper.train.to_dict().items() if ours.train.to_dict()[k] != v}
+    assert differ == {"augment", "cache_features"}  # cached features cannot be augmented
+    assert ours.model.freeze_backbone and ours.train.cache_features and not ours.train.augment
+    assert ours.model.hidden_dim == paper.model.hidden_dim and ours.model.num_layers == paper.model.num_layers
+    assert (paper.train.iterations, paper.train.batch_size, paper.train.mc_samples) == (30_000, 128, 100)
+    assert mc8.train == ours.train.replace(mc_samples=8) and mc8.model == ours.model
+
+
 def test_round_trips():
     m = get_preset("cpu").model
     assert ModelConfig.from_dict(m.to_dict()) == m

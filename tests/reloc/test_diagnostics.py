@@ -1,5 +1,8 @@
 """reloc/diagnostics.py: the collapse diagnostics say what they measure."""
 
+import logging
+import warnings
+
 import pytest
 import torch
 
@@ -35,3 +38,15 @@ def test_check_collapse_warns_below_the_floor_only():
     with pytest.warns(LatentCollapseWarning, match="latent collapse"):
         assert check_collapse({"kl": 0.01, "sigma": sigma, "z_sensitivity_m": 0.0, "z_sensitivity_deg": 0.0})
     assert not check_collapse({"kl": 1.0, "sigma": sigma, "z_sensitivity_m": 1.0, "z_sensitivity_deg": 1.0})
+
+
+def test_check_collapse_says_it_once(caplog):
+    """One message per collapse: the warning, and no log record repeating it (it printed twice)."""
+    sigma = {k: 0.1 for k in ("tx", "ty", "tz", "rx", "ry", "rz")}
+    diag = {"kl": 0.01, "sigma": sigma, "z_sensitivity_m": 0.0, "z_sensitivity_deg": 0.0}
+    with caplog.at_level(logging.DEBUG), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert check_collapse(diag)
+    said = [str(w.message) for w in caught] + [r.getMessage() for r in caplog.records]
+    assert len([m for m in said if "latent collapse" in m]) == 1, said
+    assert [w.category for w in caught] == [LatentCollapseWarning]

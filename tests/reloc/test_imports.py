@@ -33,7 +33,7 @@ def test_every_module_imports_in_a_fresh_interpreter_and_never_imports_envs():
     assert r.returncode == 0, r.stdout + r.stderr[-2000:]
 
 
-@pytest.mark.slow
+@pytest.mark.imports
 @pytest.mark.parametrize("module", MODULES)
 def test_each_module_imports_alone(module):
     r = _fresh_import([module])

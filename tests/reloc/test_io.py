@@ -3,11 +3,14 @@
 import json
 import math
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 import torch
 
+from reloc import io as reloc_io
 from reloc.io import (
     OutputPathError,
     atomic_path,
@@ -19,6 +22,7 @@ from reloc.io import (
     check_output_file,
     to_jsonable,
 )
+from synth_scenes import safe_io
 
 
 def test_atomic_write_replaces_whole_files_and_cleans_up_on_failure(tmp_path):
@@ -98,3 +102,38 @@ def test_unwritable_folder_is_refused(tmp_path):
             check_output_file(locked / "m.pt")
     finally:
         locked.chmod(0o700)
+
+
+def test_one_writer_for_both_packages():
+    assert reloc_io.OutputPathError is safe_io.OutputPathError and reloc_io.OutputWriteError is safe_io.OutputWriteError
+    assert reloc_io.atomic_paths is safe_io.atomic_paths
+
+
+_FSIZE_SCRIPT = """
+import resource, sys, torch
+from reloc.io import OutputWriteError, atomic_torch_save, atomic_savez
+resource.setrlimit(resource.RLIMIT_FSIZE, (4096, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+for save in (lambda p: atomic_torch_save(p, {"w": torch.ones(100_000)}), lambda p: atomic_savez(p, x=torch.rand(100_000).numpy())):
+    try:
+        save(sys.argv[1])
+    except OutputWriteError as e:
+        print(e)
+"""
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="RLIMIT_FSIZE is POSIX")
+def test_a_full_disk_while_saving_tensors_names_the_file_and_leaves_nothing(tmp_path):
+    # the kernel refuses writes past 4 KiB (EFBIG), as on a full disk; torch's own file writer would say
+    # "RuntimeError: [enforce fail at inline_container.cc] unexpected pos ..." naming neither file nor cause
+    out = tmp_path / "m.pt"
+    run = subprocess.run([sys.executable, "-c", _FSIZE_SCRIPT, str(out)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.splitlines() == [f"cannot write {out}: file too large"] * 2
+    assert os.listdir(tmp_path) == []
+
+
+def test_checkpoint_bytes_do_not_depend_on_the_temporary_name(tmp_path):
+    obj = {"a": torch.arange(5.0), "b": {"c": torch.ones(2, 2)}}
+    first = atomic_torch_save(tmp_path / "x.pt", obj).read_bytes()
+    assert atomic_torch_save(tmp_path / "x.pt", obj).read_bytes() == first
+    assert atomic_torch_save(tmp_path / "y.pt", obj).read_bytes() == first

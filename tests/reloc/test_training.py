@@ -228,7 +228,7 @@ def test_torchrun_two_processes_match_one_with_the_same_global_batch(ddp_data, t
     assert meta["distributed"] == {"processes": 2, "backend": "gloo"}
 
 
-@pytest.mark.slow
+@pytest.mark.integration
 def test_torchrun_cvae_loss_curve_matches_within_monte_carlo_noise(ddp_data, tmp_path):
     """The CVAE's loss has MC draws (each process its own stream): the curves agree within a tolerance."""
     single, ddp = tmp_path / "s.pt", tmp_path / "d.pt"

@@ -185,3 +185,24 @@ def test_generate_defaults_are_the_config_s(monkeypatch, tmp_path, capsys):
     from synth_scenes.registry import FAMILIES
 
     assert f"--family {{{','.join(sorted(FAMILIES))}}}" in text  # choices read from the registry
+
+
+def test_generate_seed_leaves_the_scene_and_help_says_so(monkeypatch, tmp_path, capsys):
+    """``--split test --seed 1`` renders the training set's scene (the seed trap); ``--scene-seed`` picks
+    another scene, and the help states both, with the config's default."""
+    import synth_scenes.generate as generate
+
+    seen = []
+    monkeypatch.setattr(generate, "generate_dataset", lambda cfg: seen.append(cfg) or cfg.out)
+    base = ["generate", "--family", "corridor", "--frames", "2"]
+    assert main([*base, "--split", "train", "--out", str(tmp_path / "a")]) == 0
+    assert main([*base, "--split", "test", "--seed", "1", "--out", str(tmp_path / "b")]) == 0
+    assert main([*base, "--split", "test", "--seed", "1", "--scene-seed", "4", "--out", str(tmp_path / "c")]) == 0
+    train, test, other = (cfg.scene_config() for cfg in seen)
+    assert test == train and other.seed == 4 and other != train
+    monkeypatch.setenv("COLUMNS", "1000")
+    capsys.readouterr()
+    assert main(["generate", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--seed seeds only the pose sampling" in text
+    assert f"keep the training set's for its test and OOD sets (default: {generate.DEFAULT_SCENE_SEED})" in text

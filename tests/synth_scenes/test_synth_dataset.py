@@ -151,3 +151,54 @@ def test_bom_and_non_utf8_manifest_name_file_and_line(tiny_dataset, tmp_path):
     (d / "manifest.json").write_bytes(b"\n".join(lines))
     with pytest.raises(ValueError, match=r"manifest\.json:6: not UTF-8"):
         read_manifest(d)
+
+
+def test_old_manifests_read_without_effects(tiny_dataset):
+    """Manifests without the effect fields (every one written before them) read as 'no effect'."""
+    _, root = tiny_dataset
+    assert not any("effect" in f for f in read_manifest(root)["frames"])
+    ds = load_dataset(root, load_images=False)
+    assert list(ds.meta["effect"]) == ["none"] * len(ds) and ds.meta["effect"].dtype.kind == "U"
+    assert not ds.meta["effect_level"].any() and not ds.meta["effect_seed"].any()
+
+
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        ({"effect": 3}, "effect must be a string"),
+        ({"effect_level": "high"}, "effect_level must be a number"),
+        ({"effect_seed": -1}, r"effect_seed must be an integer in \[0, 2\*\*63\)"),
+    ],
+)
+def test_malformed_effect_fields_are_named(tiny_dataset, tmp_path, edit, match):
+    _, root = tiny_dataset
+    dst = tmp_path / "d"
+    shutil.copytree(root, dst)
+    m = json.loads((dst / "manifest.json").read_text())
+    m["frames"][1].update(edit)
+    (dst / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ValueError, match=f"frame 1: {match}"):
+        read_manifest(dst)
+
+
+def test_image_family_dataset_records_and_rerenders(gl_ok, tmp_path):
+    """An image OOD set (``--split ood --ood noise``) stores each frame's effect, level and seed; level 0 is
+    the clean render; re-rendering a frame from its stored conditions gives its stored image."""
+    from synth_scenes import GenerateConfig, generate_dataset, get_renderer, make_scene
+    from synth_scenes.image_ood import RenderConditions
+
+    cfg = GenerateConfig(
+        split="ood", ood="noise", levels=(0.0, 10.0), frames=2, size=16, out=tmp_path / "n", progress=False
+    )
+    ds = load_dataset(generate_dataset(cfg))
+    assert list(ds.meta["effect"]) == ["noise"] * 4 and list(ds.meta["effect_level"]) == [0, 0, 10, 10]
+    np.testing.assert_array_equal(ds.meta["ood_distance"], ds.meta["level"])
+    assert len(set(ds.meta["effect_seed"].tolist())) == 4
+    scene, r = make_scene(ds.scene_config), get_renderer(16, 16)
+    for i in range(4):
+        c = RenderConditions(
+            float(ds.meta["light_scale"][i]), "noise", float(ds.meta["effect_level"][i]), int(ds.meta["effect_seed"][i])
+        )
+        assert r.render(scene, ds.world_from_cam[i], conditions=c).tobytes() == ds.images[i].tobytes()
+    clean = r.render_many(scene, ds.world_from_cam)
+    assert ds.images[:2].tobytes() == clean[:2].tobytes() and ds.images[2:].tobytes() != clean[2:].tobytes()

@@ -383,3 +383,40 @@ def test_config_hash_ignores_execution_fields():
     assert json.dumps(a.identity())
     assert a.identity()["split"] == "train" and "shards" not in a.identity()
     assert not math.isnan(GenerateConfig.preset("tiny").frames)
+
+
+def test_seed_samples_the_poses_and_leaves_the_scene_alone():
+    """``seed`` seeds the pose sampling only: a test or OOD set made with another seed shows the training
+    set's scene; ``scene_seed`` changes the scene."""
+    train = GenerateConfig(family="corridor", split="train", frames=4, size=16)
+    test = GenerateConfig(family="corridor", split="test", frames=4, size=16, seed=1)
+    ood = GenerateConfig(family="corridor", split="ood", ood="yaw", levels=(0.0, 1.0), frames=2, size=16, seed=7)
+    assert test.scene_config() == train.scene_config() == ood.scene_config()
+    assert train.scene_config().seed == gen.DEFAULT_SCENE_SEED
+    scene = make_scene(train.scene_config())
+    a = gen.plan_frames(GenerateConfig(family="corridor", split="test", frames=4, size=16), scene)
+    b = gen.plan_frames(test, scene)
+    assert not np.allclose(a.world_from_cam, b.world_from_cam)  # the seed still moves the samples
+    other = GenerateConfig(family="corridor", split="test", frames=4, size=16, seed=1, scene_seed=5)
+    assert other.scene_config().seed == 5 and other.digest() != test.digest()
+    with pytest.raises(ValueError, match="scene_seed must be an integer"):
+        GenerateConfig(family="corridor", scene_seed=None)
+
+
+def test_default_scene_seed_keeps_the_hash_of_existing_datasets():
+    """A set made before the scene seed was separated, with seed 0 (the documented commands), keeps its
+    config hash: rerunning its command skips it instead of refusing. The hash below is what the previous
+    code computed for ``GenerateConfig()``."""
+    assert GenerateConfig().digest() == "76a5f7099959199d"
+    assert GenerateConfig(seed=3).identity()["scene_seed"] == 0
+
+
+def test_test_and_ood_sets_render_the_training_set_s_scene(gl_ok, tmp_path):
+    common = dict(family="corridor", size=16, frames=2, progress=False)
+    roots = [
+        generate_dataset(GenerateConfig(**common, split="train", out=tmp_path / "train")),
+        generate_dataset(GenerateConfig(**common, split="test", seed=1, out=tmp_path / "test")),
+        generate_dataset(GenerateConfig(**common, split="ood", ood="light", levels=(1.0,), seed=2, out=tmp_path / "l")),
+    ]
+    scenes = [load_dataset(r).scene_config for r in roots]
+    assert scenes[0] == scenes[1] == scenes[2]

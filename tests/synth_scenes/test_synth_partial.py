@@ -166,3 +166,16 @@ def test_replacing_another_configs_frames_is_a_warning_naming_the_directory(tmp_
             assert not (part.path / "images").exists()
     [record] = [r for r in caplog.records if r.levelno == logging.WARNING]
     assert str(partial_path(out)) in record.getMessage() and "hash-a" in record.getMessage()
+
+
+def test_temporary_files_of_dead_processes_are_removed_whatever_their_form(tmp_path):
+    out = tmp_path / "ds"
+    with PartialDir(out, "hash-a") as part:
+        (part.path / "images").mkdir()
+    pid, me = dead_pid(), os.getpid()
+    stray = [f".000001.png.tmp-{pid}", f".000002.png.1a2b3c4d.tmp-{pid}.png"]  # generator 2's, the one writer's
+    kept = [f".000003.png.1a2b3c4d.tmp-{me}.png", "000000.png", f"x.tmp-{pid}"]  # a live writer's, frames, not ours
+    for name in stray + kept:
+        (part.path / "images" / name).write_bytes(b"x")
+    with PartialDir(out, "hash-a") as part:
+        assert sorted(os.listdir(part.path / "images")) == sorted(kept)

@@ -44,3 +44,25 @@ def test_pixel_novelty_tells_signals_from_controls(sets):
     assert auroc["light"] > 0.9 and auroc["lateral"] > 0.75
     # the periodic corridor beyond its mapped extent looks like the map: no image can tell
     assert auroc["unseen"] < 0.75
+
+
+def test_image_families_are_sets_and_leave_the_others_alone(gl):
+    """Image OOD families render test-like poses with their effect (distance = level); adding them after
+    another family leaves that family's frames (poses and pixels) unchanged."""
+    scene = make_scene("corridor", seed=0, landmarks=0)
+    kw = dict(train_frames=8, test_frames=4, ood_frames=3)
+    only = render_sets(scene, get_renderer(24, 24), np.random.default_rng(1), ood_families=("yaw",), **kw)
+    both = render_sets(
+        scene, get_renderer(24, 24), np.random.default_rng(1), ood_families=("yaw", "blur", "occlusion"), **kw
+    )
+    n = len(only.frames)
+    assert both.frames.images[:n].tobytes() == only.frames.images.tobytes()
+    assert np.array_equal(both.frames.world_from_cam[:n], only.frames.world_from_cam)
+    lab = both.frames.labels
+    for name in ("blur", "occlusion"):
+        sel = lab.family == name
+        assert sel.sum() == 3 * 4 and not lab.in_distribution[sel].any()
+        np.testing.assert_array_equal(lab.distance[sel], lab.level[sel])
+        conds = [c for c, s in zip(both.frames.conditions, sel) if s]
+        assert {c.effect for c in conds} == {name} and len({c.seed for c in conds}) == len(conds)
+    assert all(c.effect == "none" for c, f in zip(both.frames.conditions, lab.family) if f in ("test", "yaw"))

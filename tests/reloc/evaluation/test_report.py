@@ -82,3 +82,29 @@ def test_huge_uncertainties_are_plotted_by_rank(tmp_path):
     huge = evaluate_predictions(gt + 0.0, gt, u, scene_name="s")
     out = write_report({"X": {"s": huge}}, tmp_path / "rep")
     assert (out / "figures" / "X" / "s_trajectory.png").stat().st_size > 1000
+
+
+def _ood_metrics(seed, n=40, separable=True):
+    rng = np.random.default_rng(seed)
+    gt = np.repeat(np.eye(4)[None], n, axis=0)
+    gt[:, :3, 3] = rng.normal(size=(n, 3))
+    is_ood = np.arange(n) >= n // 2
+    u = rng.random(n) + (2.0 * is_ood if separable else 0.0)
+    return evaluate_predictions(gt.copy(), gt, u, scene_name="yaw", is_ood=is_ood)
+
+
+def test_report_page_has_the_auroc_table_and_a_roc_figure_per_scene(tmp_path):
+    """The page's structure: the AUROC of each method per scene with labels (a dash where undefined),
+    and one ROC figure per such scene, comparing the methods."""
+    results = {"cvae": {"yaw": _ood_metrics(0)}, "bpn": {"yaw": _ood_metrics(1, separable=False)}}
+    results["cvae"]["chess"] = scene_metrics(2)  # no OOD labels: no AUROC column, no ROC figure
+    out = write_report(results, tmp_path / "rep")
+    page = (out / "report.html").read_text()
+    assert "<h2>OOD detection: AUROC of the uncertainty" in page
+    table = page.split("OOD detection: AUROC")[1].split("</table>")[0]
+    assert "<th>yaw</th>" in table and "chess" not in table
+    auroc_cvae = results["cvae"]["yaw"]["auroc_ood"]
+    assert auroc_cvae == 1.0 and f"<td>cvae</td><td>{auroc_cvae:.3f}</td>" in table
+    assert f"<td>bpn</td><td>{results['bpn']['yaw']['auroc_ood']:.3f}</td>" in table
+    assert (out / "figures" / "roc" / "yaw.png").is_file() and not (out / "figures" / "roc" / "chess.png").exists()
+    assert "<h2>OOD detection – yaw</h2>" in page and page.count("alt='yaw'") == 1
