@@ -206,8 +206,8 @@ class CVAERelocEnv(gym.Env):
       On 2 cores ``inference_processes=2`` was the fastest setting in most runs of
       ``examples/bench_env.py``, about 5 % above ``inference_threads=2`` (envs/README.md, "Threads").
     * ``fuse_backbone``: run the model's frozen backbone as its inference twin
-      (:meth:`reloc.posemodel.PoseModel.fuse_backbone`: BatchNorm folded into the convolutions, on a
-      CPU the activations inside them and the high-resolution layers in blocks of images; the same
+      (:meth:`reloc.posemodel.PoseModel.fuse_backbone`: BatchNorm folded into the convolutions, "same"
+      padding without a padded copy, on a CPU the high-resolution layers in blocks of images; the same
       features up to float rounding, about 4e-6 relative, checked when the env loads); ``False``
       runs it as trained.
     * ``render_backend``: ``"lean"`` (default, synth_scenes' fast renderer) or ``"pyrender"`` (its PBR

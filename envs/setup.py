@@ -118,7 +118,7 @@ def load_setup(cfg: EnvConfig) -> Setup:
         raise ValueError(f"{path} builds a {type(model).__name__}; CVAEReloc needs a CVAE")
     model.eval()
     if cfg.fuse_backbone and model.config.freeze_backbone:
-        model.fuse_backbone()  # BatchNorm folded, activations fused, blocked on a CPU (examples/bench_env.py)
+        model.fuse_backbone()  # BatchNorm folded, same padding unpadded, blocked on a CPU (examples/bench_env.py)
     meta = blob.get("meta") or {}
     scene_meta = _meta_dict(path, meta, "scene_config")
     family = cfg.scene_family or scene_meta.get("family", "corridor")

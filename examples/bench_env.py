@@ -18,8 +18,8 @@ split each ratio of env-steps/s into less CPU time per env-step times more cores
 achieved GFLOP/s of the backbone and of the CVAE scoring (FLOPs counted by
 ``torch.utils.flop_counter``) against this machine's fp32 matmul peak measured in the same run (best
 of 2048^3 and 1024^3 GEMMs on the same threads), and the backbone's ms per image at batch 32 and 1 as
-trained and after each step of the env's inference twin (BatchNorm folded, activations inside the
-convolutions, high-resolution layers in blocks of images). Every configuration runs ``--repeats`` times in
+trained and after each step of the env's inference twin (BatchNorm folded, "same" padding without a
+padded copy, high-resolution layers in blocks of images). Every configuration runs ``--repeats`` times in
 interleaved rounds; a row reports the median round (of an even count, the lower middle one) and the
 range. The ratios of the last table compare rows of this run only.
 """
@@ -257,21 +257,21 @@ def compute_efficiency(k: int, peak: float, repeats: int = 5) -> dict:
 @torch.no_grad()
 def backbone_variants(k: int, repeats: int = 5) -> dict:
     """ms per image of the bundled backbone at batch ``k`` and 1, as trained and after each step of
-    :meth:`reloc.posemodel.PoseModel.fuse_backbone` (BatchNorm folded; activations inside the
-    convolutions; the high-resolution layers in blocks of images), timed in interleaved rounds (median)."""
+    :meth:`reloc.posemodel.PoseModel.fuse_backbone` (BatchNorm folded; TensorFlow-"same" padding without
+    a padded copy; the high-resolution layers in blocks of images), timed in interleaved rounds (median)."""
     env = gym.make("CVAEReloc-v0", n_samples=N, m_samples=M, fuse_backbone=False)
     net = env.unwrapped.model.backbone.eval()
     S = env.unwrapped.model.config.image_size
     probe = torch.rand(2, 3, S, S, generator=torch.Generator().manual_seed(0)).contiguous(
         memory_format=torch.channels_last
     )
-    folded = fuse_for_inference(net, probe, activations=False)
-    with_acts = fuse_for_inference(net, probe)
+    folded_only = fuse_for_inference(net, probe, same_padding=False)
+    folded = fuse_for_inference(net, probe)
     variants = {
         "as trained": net,
-        "BatchNorm folded": folded,
-        "+ activations in the convolutions": with_acts,
-        "+ blocked (the env's default)": block_for_inference(with_acts, probe),
+        "BatchNorm folded": folded_only,
+        "+ same padding without a padded copy": folded,
+        "+ blocked (the env's default)": block_for_inference(folded, probe),
     }
     out = {}
     for b in (k, 1):

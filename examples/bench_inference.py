@@ -10,9 +10,8 @@ On one intra-op thread, with the bundled model as the env runs it (``fuse_backbo
 * ms per image of the backbone and of the scoring at batch 32 and 1;
 * the same 32 images in one thread against two chunks of 16 in two threads (one intra-op thread
   each, as ``inference_threads=2`` runs them): how much the chunks slow each other down;
-* the backbone with each convolution's activation in its oneDNN kernel against in place after it, at
-  batch 1, 2, 4 and 8 (the evidence for :data:`reloc.backbones.FUSED_ACTIVATION_MIN_BATCH`; the path
-  is switched by setting that threshold);
+* the inference routes of the backbone (eager, folded, TorchScript, torch.compile, ONNX Runtime, OpenVINO):
+  ``examples/bench_kernels.py``;
 * each TensorFlow-"same" convolution of the backbone (its stride-2 layers) on the input it gets in a
   batch-32 step, as the twin runs it (depthwise: a zero tap, no copy; the stem: a zero-bordered buffer)
   against the same kernel on an ``F.pad`` copy of the input (timm's way), and whether the two give
@@ -159,29 +158,6 @@ def main(repeats: int = 7, out: str | None = None) -> dict:
         for part in ("backbone", "scoring", "both")
     }
 
-    kernel = {}
-    threshold = backbones.FUSED_ACTIVATION_MIN_BATCH
-    try:
-        for b in (1, 2, 4, 8):
-            xb = x[:b]
-
-            def with_path(min_batch: int, xb=xb):
-                def run():
-                    backbones.FUSED_ACTIVATION_MIN_BATCH = min_batch
-                    model.backbone(xb)
-
-                return run
-
-            t = _rounds(
-                {"one kernel": with_path(1), "two passes": with_path(10**9)},
-                repeats,
-                per_call=b / 1000,
-                calls=max(1, 8 // b),
-            )
-            kernel[f"batch {b}"] = {**t, "two passes / one kernel": t["two passes"] / t["one kernel"]}
-    finally:
-        backbones.FUSED_ACTIVATION_MIN_BATCH = threshold
-    result["activation_kernel_ms_per_image"] = kernel
     result["same_padding_ms"] = same_padding(model.backbone, x, repeats)
     result["normalisation_ms"] = normalisation(model.backbone, x, repeats)
     env.close()
@@ -197,7 +173,7 @@ def _padded_copy_conv(module: backbones._SamePaddedConv, x: torch.Tensor) -> tor
     ph = backbones._same_padding(x.shape[-2], c.weight.shape[-2], c.stride[0], c.dilation[0])
     pw = backbones._same_padding(x.shape[-1], c.weight.shape[-1], c.stride[1], c.dilation[1])
     xp = F.pad(x, (pw // 2, pw - pw // 2, ph // 2, ph - ph // 2))
-    return backbones._conv2d(xp, c, (0, 0), module.post)
+    return F.conv2d(xp, c.weight, c.bias, c.stride, 0, c.dilation, c.groups)
 
 
 def same_padding(backbone: torch.nn.Module, x: torch.Tensor, repeats: int) -> dict:
@@ -288,9 +264,6 @@ def markdown(r: dict) -> str:
             f"| {part} | {c[f'{part}, 1 thread']:.2f} | {c[f'{part}, 2 chunk threads']:.2f} | "
             f"{r['chunk_speedup'][part]:.2f}x |"
         )
-    lines += ["", "| backbone ms per image | one oneDNN kernel | two passes | two / one |", "|---|---|---|---|"]
-    for b, t in r["activation_kernel_ms_per_image"].items():
-        lines.append(f"| {b} | {t['one kernel']:.2f} | {t['two passes']:.2f} | {t['two passes / one kernel']:.2f} |")
     lines += [
         "",
         "| same-padded convolution (input, kernel) | twin ms | F.pad copy ms | copy / twin | same bits |",

@@ -18,16 +18,17 @@ classifies matplotlib's bundled photo ``grace_hopper.jpg`` as ImageNet class 652
 (tested). timm's PyTorch-padded ``efficientnet_lite0`` with the same weights does not (it says "bow tie").
 
 :func:`fuse_for_inference` returns a frozen backbone's inference twin: every BatchNorm folded into the
-convolution before it, timm's TensorFlow-"same" depthwise convolutions run without a padded copy of
-their input (an odd padding becomes a zero tap of the kernel) and, on a CPU, each ReLU / ReLU6 that
-follows a convolution applied inside that convolution's oneDNN kernel. :func:`block_for_inference` then runs the
+convolution before it, and timm's TensorFlow-"same" depthwise convolutions run without a padded copy of
+their input (an odd padding becomes a zero tap of the kernel). :func:`block_for_inference` then runs the
 high-resolution first layers of a large CPU batch in blocks of a few images, whose activations stay in
-the caches (each backbone lists its layers in ``sequential_layers()``). Both give the same function up to
-float rounding, checked on probe batches when they are built. ``PoseModel.fuse_backbone`` applies both
-(blocking on a CPU only); ``examples/bench_env.py`` times each step (EfficientNet-Lite0, 128 px, batch
-32, one thread, two runs: 7.1-7.2 ms per image as trained, 4.2-4.3 folded (the same-padding included),
-3.2-3.4 with all three). The training and benchmark stages keep the backbone as trained, so their
-numbers stay reproducible.
+the caches (each backbone lists its layers in ``sequential_layers()``). Both are plain PyTorch modules
+(``F.conv2d``, no private operator) and give the same function up to float rounding, checked on probe
+batches when they are built. ``PoseModel.fuse_backbone`` applies both (blocking on a CPU only).
+``examples/bench_kernels.py`` times them against the module as trained, TorchScript, ``torch.compile``,
+ONNX Runtime, OpenVINO and oneDNN's private fused convolution + activation kernel, which this module
+used to call and which these twins match within 10 % at every batch size measured
+(``docs/results/perf/kernels.md``; the two other runtimes were faster there, and are not dependencies).
+The training and benchmark stages keep the backbone as trained, so their numbers stay reproducible.
 
 Downloads never happen silently offline: fetching ResNet-18 weights fails fast with
 :class:`PretrainedWeightsUnavailable` (a socket timeout bounds the attempt, and ``CVAE_RELOC_OFFLINE=1``
@@ -63,7 +64,6 @@ __all__ = [
     "map_state_dict_by_order",
     "fuse_for_inference",
     "FUSE_RTOL",
-    "FUSED_ACTIVATION_MIN_BATCH",
     "BlockedBackbone",
     "block_for_inference",
     "BLOCK_MIN_BYTES",
@@ -299,65 +299,6 @@ FUSE_RTOL = 1e-4
 accepts on its probe batch; folding measured 3e-6 on EfficientNet-Lite0."""
 
 
-def _post_op(act: nn.Module) -> tuple[str, list[float]] | None:
-    """oneDNN's name and scalars for an activation it can apply inside a convolution, else None."""
-    if isinstance(act, nn.ReLU):
-        return "relu", []
-    if isinstance(act, nn.Hardtanh):  # ReLU6 included
-        return "hardtanh", [float(act.min_val), float(act.max_val)]
-    return None
-
-
-FUSED_ACTIVATION_MIN_BATCH = 4
-"""Smallest batch that runs a convolution and its activation in one oneDNN kernel. ``examples/bench_inference.py``
-(EfficientNet-Lite0, 128 px, one thread, this 2-core Xeon, two runs): for one image the kernel is slower
-(two passes take 0.75-0.83x its time; not profiled), for two about as fast (0.93-0.94x), from four on
-1.03-1.12x faster."""
-
-
-def _conv2d(
-    x: torch.Tensor,
-    conv: nn.Conv2d,
-    padding,
-    post: tuple[str, list[float]] | None,
-    weight: torch.Tensor | None = None,
-) -> torch.Tensor:
-    """``conv``'s convolution of ``x`` (with ``weight`` instead of its own if given) and this padding, then the
-    activation ``post``: for a batch of at least :data:`FUSED_ACTIVATION_MIN_BATCH` in the same oneDNN kernel
-    (``torch.ops.mkldnn._convolution_pointwise``, the op torch.compile emits for this pattern), else in place
-    after it."""
-    weight = conv.weight if weight is None else weight
-    if post is not None and x.shape[0] >= FUSED_ACTIVATION_MIN_BATCH:
-        return torch.ops.mkldnn._convolution_pointwise(
-            x, weight, conv.bias, list(padding), list(conv.stride), list(conv.dilation), conv.groups, *post, ""
-        )
-    y = F.conv2d(x, weight, conv.bias, conv.stride, padding, conv.dilation, conv.groups)
-    if post is None:
-        return y
-    return F.relu_(y) if post[0] == "relu" else F.hardtanh_(y, *post[1])
-
-
-def _can_fuse_activations(x: torch.Tensor) -> bool:
-    """Whether oneDNN's convolution + activation kernel runs on tensors like ``x`` (float32 on a CPU)."""
-    return (
-        x.device.type == "cpu"
-        and x.dtype == torch.float32
-        and torch.backends.mkldnn.is_available()
-        and hasattr(torch.ops.mkldnn, "_convolution_pointwise")
-    )
-
-
-class _ConvAct(nn.Module):
-    """A zero-padded Conv2d and the activation registered right after it, in one oneDNN kernel."""
-
-    def __init__(self, conv: nn.Conv2d, post: tuple[str, list[float]]) -> None:
-        super().__init__()
-        self.conv, self.post = conv, post
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return _conv2d(x, self.conv, self.conv.padding, self.post)
-
-
 def _same_padding(size: int, kernel: int, stride: int, dilation: int) -> int:
     """TensorFlow "same" padding in total along one axis (the near side gets ``total // 2``)."""
     return max((math.ceil(size / stride) - 1) * stride + (kernel - 1) * dilation + 1 - size, 0)
@@ -371,14 +312,14 @@ class _SamePaddedConv(nn.Module):
     A grouped (depthwise) convolution runs that with the far side's padding on both sides and a zero tap
     prepended to its kernel along that axis: the one extra zero on the near side falls under the zero
     tap, so each output sums the same products as timm's ``F.pad`` then convolution, plus zeros (the
-    same bits in this oneDNN build). Its layers are memory-bound, so the extra tap costs less than the copy: 1.8-2.6x
-    faster on EfficientNet-Lite0's depthwise stride-2 layers (``examples/bench_inference.py``). A dense
-    kernel (the stem: 3 input channels, whose 3x3 kernel would do 16/9 of its products) and a dilated
-    one write a zero-bordered buffer instead. ``post``: an activation applied in the convolution's kernel."""
+    same bits where ``examples/bench_inference.py`` checks them). Its layers are memory-bound, so the extra
+    tap costs less than the copy (that script times each such layer both ways). A dense kernel (the stem:
+    3 input channels, whose 3x3 kernel would do 16/9 of its products) and a dilated one write a
+    zero-bordered buffer instead."""
 
-    def __init__(self, conv: nn.Conv2d, post: tuple[str, list[float]] | None = None) -> None:
+    def __init__(self, conv: nn.Conv2d) -> None:
         super().__init__()
-        self.conv, self.post = conv, post
+        self.conv = conv
         # the kernel with a zero tap before both axes, made once (the twin's weights are final when it
         # is built); not saved in a state dict, moved with the module
         tapped = F.pad(conv.weight.detach(), (1, 0, 1, 0)) if conv.groups > 1 else None
@@ -391,40 +332,14 @@ class _SamePaddedConv(nn.Module):
         ph, pw = _same_padding(ih, kh, sh, dh), _same_padding(iw, kw, sw, dw)
         tap_h, tap_w = ph % 2, pw % 2
         if not (tap_h or tap_w) or (self.tapped_weight is not None and dh == dw == 1):
-            weight = self.tapped_weight[..., 1 - tap_h :, 1 - tap_w :] if tap_h or tap_w else None
-            return _conv2d(x, c, ((ph + 1) // 2, (pw + 1) // 2), self.post, weight)
+            weight = self.tapped_weight[..., 1 - tap_h :, 1 - tap_w :] if tap_h or tap_w else c.weight
+            return F.conv2d(x, weight, c.bias, c.stride, ((ph + 1) // 2, (pw + 1) // 2), c.dilation, c.groups)
         top, left = ph // 2, pw // 2
         fmt = torch.channels_last if x.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
         shape = (x.shape[0], x.shape[1], ih + ph, iw + pw)
         buf = torch.empty(shape, dtype=x.dtype, device=x.device, memory_format=fmt).zero_()
         buf[:, :, top : top + ih, left : left + iw] = x
-        return _conv2d(buf, c, (0, 0), self.post)
-
-
-def _fuse_activations(module: nn.Module) -> int:
-    """In place: every activation that its parent registers right after a convolution (in an
-    ``nn.Sequential``: the next module that is not an Identity) moves into that convolution's kernel; the
-    activation becomes an Identity. -> the number of pairs fused."""
-    fused = 0
-    for parent in list(module.modules()):
-        names = list(parent._modules)
-        # an nn.Sequential applies its modules in this order, each once: skip a folded BN's Identity between
-        if isinstance(parent, nn.Sequential):
-            names = [n for n in names if not isinstance(parent._modules[n], nn.Identity)]
-        for a, b in zip(names[:-1], names[1:]):
-            conv, act = parent._modules[a], parent._modules[b]
-            post = _post_op(act) if act is not None else None
-            if post is None:
-                continue
-            if isinstance(conv, _SamePaddedConv) and conv.post is None:
-                conv.post = post
-            elif type(conv) is nn.Conv2d and conv.padding_mode == "zeros" and not isinstance(conv.padding, str):
-                parent._modules[a] = _ConvAct(conv, post)
-            else:
-                continue
-            parent._modules[b] = nn.Identity()
-            fused += 1
-    return fused
+        return F.conv2d(buf, c.weight, c.bias, c.stride, 0, c.dilation, c.groups)
 
 
 def _fold_batchnorm(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> None:
@@ -439,21 +354,19 @@ def _fold_batchnorm(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> None:
 
 @torch.no_grad()
 def fuse_for_inference(
-    backbone: nn.Module, probe: torch.Tensor, rtol: float = FUSE_RTOL, activations: bool = True
+    backbone: nn.Module,
+    probe: torch.Tensor,
+    rtol: float = FUSE_RTOL,
+    same_padding: bool = True,
 ) -> nn.Module:
     """The inference twin of an eval-mode backbone (a new module; ``backbone`` is left as it is).
 
     Folds every BatchNorm2d that its parent registers right after a Conv2d (the order in which the
     torchvision and timm backbones apply them; timm's BatchNormAct2d keeps its activation) and swaps
-    timm's ``Conv2dSame`` for :class:`_SamePaddedConv`. ``probe`` (B, 3, H, W): a batch on which the
-    twin must reproduce the original within ``rtol`` (relative to the output's largest magnitude); a
-    module whose forward order differs from its registration order fails that check with ``ValueError``.
-
-    With ``activations`` and a float32 CPU probe, each ReLU / ReLU6 registered right after a convolution
-    then runs inside that convolution's oneDNN kernel (one pass over the output instead of two; the same
-    numbers here). That step is kept only if it passes the same check, on the probe and on the probe
-    repeated to :data:`FUSED_ACTIVATION_MIN_BATCH` images (the fused kernel's path): a network that applies
-    one activation module in several places (torchvision's ResNet blocks) keeps its activations separate.
+    timm's ``Conv2dSame`` for :class:`_SamePaddedConv` (unless ``same_padding`` is False). ``probe``
+    (B, 3, H, W): a batch on which the twin must reproduce the original within ``rtol`` (relative to the
+    output's largest magnitude); a module whose forward order differs from its registration order fails
+    that check with ``ValueError``. Only public PyTorch operators run in the twin.
     """
     if backbone.training:
         raise ValueError("fuse_for_inference needs a backbone in eval mode (BatchNorm with running statistics)")
@@ -475,7 +388,7 @@ def fuse_for_inference(
                 drop, act = getattr(bn, "drop", nn.Identity()), getattr(bn, "act", nn.Identity())
                 parent._modules[b] = act if isinstance(drop, nn.Identity) else nn.Sequential(drop, act)
                 folded += 1
-        if same_conv is not None:
+        if same_padding and same_conv is not None:
             for name, child in list(parent._modules.items()):
                 if isinstance(child, same_conv):
                     parent._modules[name] = _SamePaddedConv(child)
@@ -490,23 +403,6 @@ def fuse_for_inference(
             f"batch, more than {rtol:g}: its modules are not applied in registration order; use it unfused"
         )
     logger.debug("fused %s: %d BatchNorm layers folded, relative error %.1e", type(backbone).__name__, folded, err)
-    if activations and _can_fuse_activations(probe):
-        with_acts = copy.deepcopy(fused)
-        pairs = _fuse_activations(with_acts)
-        err_acts = math.inf
-        if pairs:  # checked below and from FUSED_ACTIVATION_MIN_BATCH images on (the oneDNN kernel's path)
-            fmt = (
-                torch.channels_last
-                if probe.is_contiguous(memory_format=torch.channels_last)
-                else torch.contiguous_format
-            )
-            big = probe.repeat(-(-FUSED_ACTIVATION_MIN_BATCH // probe.shape[0]), 1, 1, 1).contiguous(memory_format=fmt)
-            err_acts = max(_relative_error(with_acts(probe), reference), _relative_error(with_acts(big), backbone(big)))
-        if err_acts <= rtol:  # else an activation module is applied elsewhere too (e.g. ResNet's shared ReLU)
-            logger.debug("%d convolution + activation pairs fused, relative error %.1e", pairs, err_acts)
-            return with_acts
-        if pairs:
-            logger.debug("convolution + activation fusion not applied (relative error %.1e)", err_acts)
     return fused
 
 

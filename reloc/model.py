@@ -31,7 +31,7 @@ from torch.nn import functional as F
 
 from reloc.config import ModelConfig, TrainConfig
 from reloc.diagnostics import check_collapse, latent_diagnostics
-from reloc.geometry import check_world_from_cam, medoid_pose
+from reloc.geometry import check_world_from_cam
 from reloc.latent import (
     GaussianPosterior,
     discrete_kl_to_uniform,
@@ -243,22 +243,6 @@ class CVAE(PoseModel):
             raise ValueError(f"n must be >= 1, got {n}")
         feats = self.resolve_features(images, features)
         return self.decode(feats, self.sample_latent((feats.shape[0], n), like=feats, generator=generator))
-
-    @torch.no_grad()
-    def point_estimate(
-        self,
-        images: Any = None,
-        *,
-        features: torch.Tensor | None = None,
-        n: int = 100,
-        generator: torch.Generator | None = None,
-        samples: torch.Tensor | None = None,
-    ) -> torch.Tensor:
-        """[ours] The medoid of n samples (the sample with the smallest summed distance to the others,
-        distance = translation metres + rotation radians): robust to multi-modality. -> (B, 4, 4)."""
-        if samples is None:
-            samples = self.sample_poses(images, n, features=features, generator=generator)
-        return medoid_pose(samples)
 
     @torch.no_grad()
     def log_likelihood(

@@ -151,8 +151,8 @@ class PoseModel(nn.Module):
 
     @torch.no_grad()
     def fuse_backbone(self, block: bool | None = None) -> None:
-        """Swap the frozen backbone for its inference twin: BatchNorm folded into the convolutions and,
-        on a CPU, the activations inside them (:func:`reloc.backbones.fuse_for_inference`) and, with
+        """Swap the frozen backbone for its inference twin: BatchNorm folded into the convolutions, "same"
+        padding without a padded copy (:func:`reloc.backbones.fuse_for_inference`; public ops only) and, with
         ``block`` (default: on a CPU), its
         high-resolution layers run in blocks of images (:func:`reloc.backbones.block_for_inference`). The
         same features up to float rounding, checked on seeded probe images. For inference: the model can

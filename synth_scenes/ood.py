@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -237,10 +237,6 @@ class OODFamily:
         if np.any(~(s > 0)):
             raise ValueError("light_scale must be > 0 for the light distance |ln s|")
         return np.abs(np.log(s))
-
-    def with_levels(self, levels: Sequence[float]) -> OODFamily:
-        """A copy with other ``default_levels`` (validated)."""
-        return replace(self, default_levels=tuple(levels))
 
 
 OOD_FAMILIES: dict[str, OODFamily] = {

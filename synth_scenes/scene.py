@@ -84,7 +84,6 @@ class Scene:
     closed_path: ClassVar[bool] = False
     lights_from_below: ClassVar[bool] = False
     light_gain: ClassVar[float] = 1.0
-    DEFAULT_LEVELS: ClassVar[dict[str, tuple[float, ...]]] = {}
     symmetry_description: ClassVar[str] = ""
 
     def __init__(self, config: SceneConfig):
@@ -231,13 +230,6 @@ class Scene:
         roll = rng.normal(0.0, p.jitter_roll, n)
         return PathPoints(pos, yaw, pitch, pts.lateral).poses(roll)
 
-    def path_points(self, s) -> PathPoints:
-        """Nominal (jitter-free) camera states at path parameters ``s`` (n,) in [0, 1]."""
-        s = np.atleast_1d(np.asarray(s, dtype=float))
-        if s.ndim != 1 or np.any(s < 0) or np.any(s > 1):
-            raise ValueError("path parameters s must be a 1-D array in [0, 1]")
-        return self._path(s)
-
     def _mapped_s(self, n: int) -> np.ndarray:
         if self.closed_path:
             return np.arange(n) / n
@@ -270,9 +262,10 @@ class Scene:
 
     def default_levels(self, ood_family: str) -> tuple[float, ...]:
         """Graded levels of an OOD family for this scene (first level = in-distribution): the
-        family's :attr:`~synth_scenes.ood.OODFamily.default_levels` unless the scene overrides them."""
+        family's :attr:`~synth_scenes.ood.OODFamily.default_levels`; a scene family overrides this method
+        where its geometry needs other levels (the corridor's ``unseen``)."""
         family = get_ood_family(ood_family)
-        return tuple(self.DEFAULT_LEVELS.get(family.name, family.default_levels))
+        return tuple(family.default_levels)
 
     def ood_light_scale(self, ood_family: str, level: float) -> float:
         """Render-time light scale for an OOD condition: the level for ``light``, else 1."""
@@ -321,8 +314,6 @@ class Scene:
         see :meth:`free_space_contains`)."""
         c = self.params.clearance
         return np.array(self._interior.lo) + c, np.array(self._interior.hi) - c
-
-    _free_box = free_box  # the old private name, kept until every caller uses free_box()
 
     def sample_free_positions(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` camera centres (n, 3) drawn uniformly from free space (rejection sampling in

@@ -136,7 +136,7 @@ def test_generate_disk_full_leaves_only_the_partial_folder_and_resumes(gl, tmp_p
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "ref"]
 
 
-@pytest.mark.slow
+@pytest.mark.integration
 def test_generate_disk_full_at_every_file_resumes_byte_identical(gl, tmp_path, disk_full):
     disk_full.set()
     ref = generate_dataset(small(tmp_path / "ref"))
@@ -375,7 +375,7 @@ def _wait_for(path: Path, proc: subprocess.Popen, timeout: float = 300.0) -> Non
         time.sleep(0.05)
 
 
-@pytest.mark.slow
+@pytest.mark.integration
 @pytest.mark.usefixtures("one_thread")
 def test_sigterm_to_the_benchmark_process_resumes(clean_benchmark, tmp_path, monkeypatch):
     out = tmp_path / "bench"
@@ -411,7 +411,7 @@ def _ray_task_pids(title: str) -> list[int]:
     return pids
 
 
-@pytest.mark.slow
+@pytest.mark.integration
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the Ray worker through /proc")
 def test_sigterm_to_a_ray_worker_mid_cell_is_retried_and_the_cells_equal_a_clean_run(clean_benchmark, tmp_path):
     pytest.importorskip("ray", reason="the Ray executor needs the 'distributed' extra")

@@ -24,7 +24,13 @@ __all__ = ["estimator_study"]
 def estimator_study(
     checkpoint: str | Path, images: np.ndarray, levels=(8, 16, 32, 100), repeats: int = 5
 ) -> list[dict[str, Any]]:
-    """-> one dict per N = M level (see the module docstring)."""
+    """-> one dict per N = M level (see the module docstring). ``images``: what ``model.features`` takes
+    (uint8 (B, H, W, 3)); ``levels``: N = M values >= 1; ``repeats`` >= 2 seeds per level."""
+    levels = tuple(levels)
+    if not levels or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in levels):
+        raise ValueError(f"levels must be integers N = M >= 1, got {list(levels)!r}")
+    if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 2:
+        raise ValueError(f"repeats must be an integer >= 2 (the spread across seeds), got {repeats!r}")
     model = load_checkpoint(checkpoint)
     if model.kind != "cvae":
         raise ValueError(f"{checkpoint} holds a {model.kind!r} model; the estimator study needs a CVAE")

@@ -88,7 +88,7 @@ def open_dataset(spec: DatasetSpec, *, image_size: int | None = None, progress: 
     return ds if image_size is None else ds.resized(image_size, progress=progress)
 
 
-def add_dataset_arguments(parser: argparse.ArgumentParser, *, split_help: str = "split to read") -> None:
+def add_dataset_arguments(parser: argparse.ArgumentParser) -> None:
     """``--dataset KIND --root R --scene S --dataset-option KEY=VALUE`` (the caller adds ``--split``)."""
     group = parser.add_argument_group("real or custom datasets (instead of --data)")
     group.add_argument("--dataset", choices=dataset_kinds(), metavar="KIND", help=f"{', '.join(dataset_kinds())}")

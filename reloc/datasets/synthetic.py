@@ -87,5 +87,5 @@ def load_synthetic(
         raise ValueError(f"{directory}: dataset has no meta['split']; pass split=None to load every frame")
     splits = meta["split"].astype(str)
     if split not in set(splits):
-        raise ValueError(f"{directory}: no frames with split {split!r}; available: {sorted(set(splits))}")
+        raise ValueError(f"{directory}: no frames with split {split!r}; available: {sorted(set(splits.tolist()))}")
     return dataset.subset(splits == split)

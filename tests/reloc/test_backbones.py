@@ -2,6 +2,7 @@ import time
 
 import pytest
 import torch
+from torch.utils._python_dispatch import TorchDispatchMode
 
 from reloc import CVAE, ModelConfig
 from reloc.backbones import PretrainedWeightsUnavailable, backbone_fingerprint, build_backbone
@@ -232,46 +233,63 @@ def test_a_fused_model_infers_the_same_and_cannot_be_trained_or_saved(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------
-# convolution + activation in one kernel, and the cache-blocked twin
+# public operators only, and the cache-blocked twin
 
 
 def _rel(out, ref):
     return float((out - ref).abs().max() / ref.abs().max())
 
 
-def test_fused_activations_run_inside_the_convolutions_where_the_order_is_certain():
-    from reloc.backbones import FUSE_RTOL, fuse_for_inference
+class _OpNamespaces(TorchDispatchMode):
+    """Records the namespace of every operator dispatched (``aten``, ``mkldnn``, ...)."""
+
+    def __init__(self):
+        super().__init__()
+        self.seen = set()
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        self.seen.add(func.namespace)
+        return func(*args, **(kwargs or {}))
+
+
+@pytest.mark.parametrize("name,pretrained", [("small_cnn", False), ("resnet18", False), ("efficientnet_lite0", True)])
+def test_the_twins_run_aten_operators_only_and_keep_their_activations(name, pretrained):
+    """No private or backend-specific operator (oneDNN's ``mkldnn`` namespace): a torch upgrade or another
+    CPU cannot break the twins silently; every activation module is still there and applied."""
+    from reloc.backbones import FUSE_RTOL, block_for_inference, fuse_for_inference
 
     def acts(m):
         return sum(isinstance(x, (torch.nn.ReLU, torch.nn.Hardtanh)) for x in m.modules())
 
-    for name, pretrained, left in (("small_cnn", False, 0), ("efficientnet_lite0", True, 0), ("resnet18", False, None)):
-        net = build_backbone(name, pretrained=pretrained).eval()
-        fused, plain = fuse_for_inference(net, _probe()), fuse_for_inference(net, _probe(), activations=False)
-        assert acts(plain) == acts(net) > 0
-        # ResNet's blocks apply one ReLU module twice: moving it into a convolution fails the probe check,
-        # so that step is dropped and the activations stay
-        assert acts(fused) == (acts(net) if left is None else left)
-        with torch.no_grad():  # one oneDNN kernel from FUSED_ACTIVATION_MIN_BATCH = 4 images, two below
-            for x in (_probe(5, 75, 61, seed=3), _probe(1, 64, 64, seed=8, channels_last=False)):
-                assert _rel(fused(x), net(x)) < FUSE_RTOL
+    net = build_backbone(name, pretrained=pretrained).eval()
+    fused = fuse_for_inference(net, _probe())
+    blocked = block_for_inference(fused, _probe(), min_bytes=2**14, block_bytes=3 * 2**17)
+    assert acts(fused) == acts(net) > 0
+    x = _probe(5, 75, 61, seed=3)
+    with torch.no_grad():
+        for twin in (fused, blocked):
+            with _OpNamespaces() as ops:
+                out = twin(x)
+            assert ops.seen == {"aten"}, ops.seen
+            assert _rel(out, net(x)) < FUSE_RTOL
 
 
-def test_same_padded_conv_with_its_activation_equals_conv_then_relu6():
+def test_same_padding_false_keeps_timms_padded_copy():
     from timm.layers import Conv2dSame
 
-    from reloc.backbones import _SamePaddedConv
+    from reloc.backbones import FUSE_RTOL, _SamePaddedConv, fuse_for_inference
 
-    torch.manual_seed(0)
-    conv = Conv2dSame(8, 8, 3, stride=2, groups=8, bias=True).eval()
-    ours = _SamePaddedConv(conv, post=("hardtanh", [0.0, 6.0]))
-    for x in (
-        torch.randn(5, 8, 15, 17) * 4,  # the fused kernel (batch >= FUSED_ACTIVATION_MIN_BATCH)
-        torch.randn(4, 8, 16, 16).contiguous(memory_format=torch.channels_last) * 4,
-        torch.randn(1, 8, 16, 16) * 4,  # convolution, then the activation in place
-    ):
-        with torch.no_grad():
-            torch.testing.assert_close(ours(x), torch.nn.functional.relu6(conv(x)), rtol=0, atol=1e-5)
+    net = build_backbone("efficientnet_lite0", pretrained=True).eval()
+    folded = fuse_for_inference(net, _probe(), same_padding=False)
+    padded = fuse_for_inference(net, _probe())
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in folded.modules())
+    same = sum(isinstance(m, Conv2dSame) for m in net.modules())
+    assert same == sum(isinstance(m, Conv2dSame) for m in folded.modules()) > 0
+    assert not any(isinstance(m, _SamePaddedConv) for m in folded.modules())
+    assert sum(isinstance(m, _SamePaddedConv) for m in padded.modules()) == same
+    x = _probe(3, 96, 128, seed=1)
+    with torch.no_grad():
+        assert _rel(folded(x), net(x)) < FUSE_RTOL and _rel(padded(x), folded(x)) < FUSE_RTOL
 
 
 @pytest.mark.parametrize("name,pretrained", [("small_cnn", False), ("resnet18", False), ("efficientnet_lite0", True)])
@@ -369,8 +387,8 @@ def test_fuse_backbone_blocks_on_a_cpu_only_by_default():
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA not available")
-def test_fuse_backbone_on_cuda_neither_blocks_nor_uses_onednn():
-    from reloc.backbones import BlockedBackbone, _ConvAct
+def test_fuse_backbone_on_cuda_does_not_block():
+    from reloc.backbones import BlockedBackbone
 
     model = CVAE(ModelConfig(backbone="small_cnn", image_size=160, freeze_backbone=True)).to("cuda").eval()
     images = (torch.rand(4, 160, 160, 3, generator=torch.Generator().manual_seed(1)) * 255).to(torch.uint8).numpy()
@@ -379,4 +397,3 @@ def test_fuse_backbone_on_cuda_neither_blocks_nor_uses_onednn():
         model.fuse_backbone()
         torch.testing.assert_close(model.features(images), ref, rtol=0, atol=1e-4)
     assert not isinstance(model.backbone, BlockedBackbone)
-    assert not any(isinstance(m, _ConvAct) for m in model.backbone.modules())

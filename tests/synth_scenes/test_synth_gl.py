@@ -59,15 +59,27 @@ def test_one_shared_offscreen_renderer(gl_ok):
         gl.shared_offscreen_renderer(0, 10)
 
 
-def test_make_context_current_reports_other_users(gl_ok):
-    me, other = object(), object()
-    gl.make_context_current(me)
-    assert gl.make_context_current(me) is False  # nobody else drew
-    assert gl.make_context_current(other) is True
-    assert gl.make_context_current(me) is True
-    gl.shared_offscreen_renderer(16, 16)  # pyrender may draw now
-    assert gl.make_context_current(me) is True
-    assert gl.make_context_current(me) is False
+def test_renderers_drawing_in_turns_on_the_shared_context_give_the_images_they_give_alone(gl_ok):
+    """Every renderer shares the process's one GL context: the lean renderer at two sizes and pyrender,
+    drawing in turns, each set its own state again (viewport, program, buffers) and give, bit for bit,
+    the images they give when each draws all of its views in a row."""
+    scene = make_scene("corridor", landmarks=2, seed=3)
+    poses = scene.test_poses(3, np.random.default_rng(5))
+    renderers = [
+        Renderer(24, 16, backend="lean"),
+        Renderer(16, 16, backend="pyrender"),
+        Renderer(20, 12, backend="lean"),
+    ]
+    in_a_row = [[r.render(scene, T, depth=True) for T in poses] for r in renderers]
+    in_turns = [[None] * len(poses) for _ in renderers]
+    for j, T in enumerate(poses):
+        for i, r in enumerate(renderers):
+            in_turns[i][j] = r.render(scene, T, depth=True)
+    for i in range(len(renderers)):
+        for (rgb_a, depth_a), (rgb_b, depth_b) in zip(in_a_row[i], in_turns[i]):
+            np.testing.assert_array_equal(rgb_a, rgb_b)
+            np.testing.assert_array_equal(depth_a, depth_b)
+    assert not np.array_equal(in_a_row[0][0][0], in_a_row[0][1][0])  # the views differ: a real comparison
 
 
 def test_gl_strings_name_the_drawing_device_and_leave_the_users_state_alone(gl_ok):

@@ -1,6 +1,9 @@
 """synth_scenes/ood.py: OOD families as data — labels, distances, levels, seeds, pose offsets."""
 
-import hashlib
+import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -14,12 +17,14 @@ from synth_scenes import (
     get_ood_family,
     ood_labels,
 )
+from synth_scenes.image_ood import IMAGE_EFFECTS
 from synth_scenes.ood import NOT_OOD, name_code
 from synth_scenes.trajectory import PathPoints
 
 
 def test_registry_order_and_names():
-    assert list(OOD_FAMILIES) == ["lateral", "height", "yaw", "pitch", "light", "unseen"]
+    assert list(OOD_FAMILIES) == ["lateral", "height", "yaw", "pitch", "light", "unseen", *IMAGE_EFFECTS]
+    assert list(IMAGE_EFFECTS) == ["blur", "noise", "occlusion", "appearance"]
     for name, fam in OOD_FAMILIES.items():
         assert isinstance(fam, OODFamily) and fam.name == name
         assert fam.default_levels[0] == fam.in_distribution_level
@@ -49,16 +54,17 @@ def test_every_family_labels_in_distribution_levels_and_distance_grows(scenes, f
         d_m, d_deg = distance_to_trajectory(poses, ref)
         ls = np.full(len(poses), scene.ood_light_scale(ood, level))
         labels.append(ood_labels([ood] * len(poses), [level] * len(poses)))
-        d_fam = fam.distance(distance_m=d_m, distance_deg=d_deg, light_scale=ls)
-        np.testing.assert_array_equal(d_fam, axis_distance([ood] * len(poses), d_m, d_deg, ls))
+        lv = np.full(len(poses), level)
+        d_fam = fam.distance(distance_m=d_m, distance_deg=d_deg, light_scale=ls, level=lv)
+        np.testing.assert_array_equal(d_fam, axis_distance([ood] * len(poses), d_m, d_deg, ls, lv))
         means.append(d_fam.mean())
     assert not labels[0].any()
     assert all(lab.all() for lab in labels[1:])
     nominal = fam.level_distance(np.array(levels))
     assert nominal[0] == 0 and np.all(np.diff(nominal) > 0)
-    margin = {"m": 1e-3, "deg": 0.05, "|ln s|": 1e-9}[fam.distance_unit]
+    margin = {"m": 1e-3, "deg": 0.05, "|ln s|": 1e-9}.get(fam.distance_unit, 1e-9)
     assert np.all(np.diff(means) > -margin), means  # sampled distance grows (jitter: small margin)
-    assert means[-1] > means[0] + {"m": 0.3, "deg": 10.0, "|ln s|": 1.0}[fam.distance_unit], means
+    assert means[-1] > means[0] + {"m": 0.3, "deg": 10.0, "|ln s|": 1.0}.get(fam.distance_unit, 0.0), means
 
 
 def test_labels_and_axis_distance_for_mixed_frames():
@@ -75,9 +81,19 @@ def test_labels_and_axis_distance_for_mixed_frames():
 
 
 def test_seed_codes_come_from_names_not_positions():
-    for name, fam in OOD_FAMILIES.items():
-        assert fam.seed_code == int.from_bytes(hashlib.sha256(name.encode()).digest()[:4], "big")
-    assert len({f.seed_code for f in OOD_FAMILIES.values()}) == len(OOD_FAMILIES)
+    """A family's seed code is a function of its name alone: the same in fresh interpreters with other
+    string-hash seeds, distinct across the registered names, a seed numpy takes, kept by a redefined family."""
+    codes = {name: fam.seed_code for name, fam in OOD_FAMILIES.items()}
+    script = "import json; from synth_scenes import OOD_FAMILIES as F; print(json.dumps({n: f.seed_code for n, f in F.items()}))"
+    for hash_seed in ("1", "2"):
+        env = {**os.environ, "PYTHONHASHSEED": hash_seed}
+        r = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr[-2000:]
+        assert json.loads(r.stdout.splitlines()[-1]) == codes
+    assert len(set(codes.values())) == len(codes)
+    for code in codes.values():
+        np.random.default_rng(code)  # a valid seed: a non-negative int
+        assert isinstance(code, int) and code >= 0
     moved = OODFamily("yaw", "offset", "rad", "copy", 0.0, (0.0, 1.0), "deg", "yaw")
     assert moved.seed_code == OOD_FAMILIES["yaw"].seed_code
 
@@ -121,6 +137,9 @@ def test_apply_offsets_along_the_axis():
         (dict(unit="ft"), "unit must be one of"),
         (dict(distance_unit="px"), "distance_unit must be one of"),
         (dict(offset_axis=None), "offset_axis"),
+        (dict(kind="image", unit="px", distance_unit="px", offset_axis=None), "effect must name one of"),
+        (dict(kind="image", unit="m", distance_unit="m", offset_axis=None, effect="blur"), "unit must be one of"),
+        (dict(kind="image", unit="px", distance_unit="px", offset_axis=None, effect="castle"), "effect must name"),
         (dict(default_levels=(0.5, 1.0)), "must start with"),
         (dict(name="none"), "reserved"),
         (dict(name="not a name"), "identifier"),
