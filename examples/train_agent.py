@@ -1,26 +1,33 @@
-"""PPO on CVAEReloc-v0 against the random and the uncertainty-seeking agents, with learning curves.
+"""PPO on CVAEReloc-v0 against the random, the uncertainty-seeking and the oracle agents, with learning curves.
 
-    python examples/train_agent.py [--steps 40000] [--num-envs 16] [--seeds 0 1 2] [--rewards uncertainty]
-        [--train-families lateral height yaw pitch] [--eval-families lateral height yaw pitch]
+    python examples/train_agent.py [--steps 40000] [--num-envs 16] [--seeds 0 1 2] [--rewards confident]
+        [--train-families lateral yaw pitch] [--eval-families lateral yaw pitch]
         [--eval-episodes 32] [--max-episode-steps 50] [--out outputs/agents]
 
 1. Training: for every reward of ``--rewards`` and seed of ``--seeds``, Stable-Baselines3 PPO
    (``MultiInputPolicy`` with :class:`envs.sb3.CVAERelocExtractor`) on the batched vector env
    (``envs.sb3.make_sb3_vec_env``: ``--num-envs`` cameras in one process, one backbone batch per step),
-   episodes from OOD starts of ``--train-families``, ``--steps`` env steps. Every rollout adds a point
-   to the learning curve: mean return, success rate (success reached at any step), median final
-   uncertainty and final error of the episodes that ended in it.
-2. Evaluation: each trained policy (deterministic), the random agent and the uncertainty-seeking agent
-   (:mod:`envs.agents`) on the same seeded OOD starts (:func:`envs.evaluation.evaluate_on_starts`:
-   ``--eval-episodes`` per family of ``--eval-families``; an episode ends at its first success or after
-   ``--max-episode-steps``): success rate with a 95 % bootstrap interval over the starts, median final
-   uncertainty and error; per reward, the seeds pooled (per-start means) and the paired difference to
-   each baseline.
+   episodes from OOD starts of ``--train-families``, ``--steps`` env steps (0: no training, the
+   baselines only). Every rollout adds a point to the learning curve: mean return, success rate
+   (success reached at any step), median final uncertainty and final error of the episodes that ended
+   in it; the baselines' evaluation success rates are drawn on it as lines.
+2. Evaluation: each trained policy (deterministic), the random agent, the uncertainty-seeking agent and
+   the oracle (:mod:`envs.agents`; the oracle is greedy on the true distance to the map: the task's
+   ceiling) on the same seeded OOD starts (:func:`envs.evaluation.evaluate_on_starts`:
+   ``--eval-episodes`` per family of ``--eval-families``, seeds from ``--eval-seed``, not training's; an
+   episode ends at its first success or after ``--max-episode-steps``): success rate with a 95 %
+   bootstrap interval over the starts, median final uncertainty and error; per reward, the seeds pooled
+   (per-start means) and the paired difference to each baseline. Success is the env's: the medoid within
+   the checkpoint's own mapped accuracy (:attr:`envs.core.RelocCore.success_thresholds`) and the raw
+   uncertainty below the mapped 90th percentile; the resolved thresholds are written beside the figures.
 3. Writes ``learning_curve.{csv,png}``, ``evaluation.{json,md}``, ``evaluation_episodes.csv`` and
-   ``policies/ppo_<reward>_s<seed>.zip`` under ``--out``.
+   ``policies/ppo_<reward>_s<seed>.zip`` under ``--out``; ``evaluation.json`` also holds the training's
+   env-steps/s per seed.
 
-Rewards (``envs.rewards``): ``uncertainty`` = 0.1 * clip(U_prev - U, -10, 10) - 0.01 uses no ground truth
-and never terminates; ``confident_correct`` adds a bonus of 1 and the end of the episode on success.
+Rewards (``envs.rewards``): ``confident`` (default) = 0.1 * clip(U_prev - U, -10, 10) - 0.01, plus 1 and
+the end of the episode once the raw uncertainty is below the mapped 90th percentile, uses no ground truth;
+``uncertainty`` is the same without the bonus and never terminates; ``confident_correct`` gives the
+bonus and the end on success (ground truth).
 """
 
 from __future__ import annotations

@@ -108,18 +108,31 @@ class SceneConfig:
     @classmethod
     def preset(cls, name: str) -> SceneConfig:
         """A named scene from :data:`SCENE_PRESETS`."""
+        if name in RENAMED_PRESETS:
+            raise ValueError(
+                f"scene preset {name!r} is now {RENAMED_PRESETS[name]!r} (one spelling with the benchmark)"
+            )
         if name not in SCENE_PRESETS:
             raise ValueError(f"unknown scene preset {name!r}; choose from {sorted(SCENE_PRESETS)}")
         return cls.from_dict(SCENE_PRESETS[name])
 
 
 SCENE_PRESETS: dict[str, dict[str, Any]] = {
-    "corridor": {"family": "corridor"},
-    "corridor-landmarks": {"family": "corridor", "params": {"landmarks": 6}},
-    "room": {"family": "room"},
+    "corridor": {"family": "corridor", "params": {"landmarks": 0}},
+    "corridor_landmarks": {"family": "corridor", "params": {"landmarks": 4}},
+    "room": {"family": "room", "params": {"landmarks": 0}},
     "room90": {"family": "room", "params": {"symmetry": 90, "width": 7.0, "length": 7.0}},
-    "room-landmarks": {"family": "room", "params": {"landmarks": 4}},
-    "hall": {"family": "hall"},
-    "hall-landmarks": {"family": "hall", "params": {"landmarks": 6}},
+    "room_landmarks": {"family": "room", "params": {"landmarks": 4}},
+    "hall": {"family": "hall", "params": {"landmarks": 0}},
+    "hall_landmarks": {"family": "hall", "params": {"landmarks": 6}},
 }
-"""Named scene configs (as dicts; :meth:`SceneConfig.preset` builds and validates them)."""
+"""Named scene configs (as dicts; :meth:`SceneConfig.preset` builds and validates them): the one namespace of
+scene variants. The benchmark's families (``reloc.benchmark.config.FAMILY_SPECS``) are the ones named here.
+Before the third wave the landmark variants were spelt with a hyphen and ``corridor-landmarks`` had 6
+landmarks where the benchmark's ``corridor_landmarks`` had 4; the old spellings are refused, naming the new."""
+
+RENAMED_PRESETS = {
+    "corridor-landmarks": "corridor_landmarks",
+    "room-landmarks": "room_landmarks",
+    "hall-landmarks": "hall_landmarks",
+}

@@ -30,11 +30,15 @@ from reloc.commands.evaluate import method_options
 HELP = "the uncertainty benchmark (CVAE vs baselines on synthetic scenes or a real dataset, across seeds)"
 
 DEFAULT_PRESET = "full"  # without --quick / --preset
-REAL = "reloc.benchmark.real:RealBenchmarkConfig"  # the real-data defaults (options passed on only when given)
+REAL = "reloc.benchmark.real:RealBenchmarkConfig"
+RENAMED_PRESET = (
+    "reloc benchmark --preset is now --benchmark-preset NAME (a benchmark configuration); the model preset of "
+    "real-data runs is --model-preset, as --preset is in reloc train and evaluate"
+)  # the real-data defaults (options passed on only when given)
 
 SYNTHETIC_ONLY = (
     "quick",
-    "preset",
+    "benchmark_preset",
     "families",
     "ood_families",
     "free_bits",
@@ -75,10 +79,11 @@ def _benchmark_default(field: str, real: str | None = None, real_none: str = "no
 def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true", help="the 'quick' preset: one seed, one family, minutes (CI)")
     lazy(
-        p.add_argument("--preset", metavar="NAME", help="a named configuration: %(choices)s"),
+        p.add_argument("--benchmark-preset", metavar="NAME", help="a named benchmark configuration: %(choices)s"),
         choices=_preset_names,
         default=lambda: DEFAULT_PRESET,
     )
+    p.add_argument("--preset", help=argparse.SUPPRESS)  # renamed: refused in one line (RENAMED_PRESET)
     lazy(p.add_argument("--out", help="output folder"), default=_benchmark_default("out", "out"))
     lazy(
         p.add_argument("--families", nargs="+", help="synthetic scene families"), default=_benchmark_default("families")
@@ -199,7 +204,7 @@ def executor_from_args(args: argparse.Namespace):
 
 def config_from_args(args: argparse.Namespace):
     """The synthetic benchmark's :class:`~reloc.benchmark.config.BenchmarkConfig` of the arguments."""
-    name = "quick" if args.quick else (args.preset or DEFAULT_PRESET)
+    name = "quick" if args.quick else (args.benchmark_preset or DEFAULT_PRESET)
     base = load("reloc.benchmark.config").BenchmarkConfig.named(name)
     over: dict = {}
     if args.out:
@@ -270,6 +275,8 @@ def real_config_from_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.preset is not None:
+        raise ValueError(RENAMED_PRESET)
     if args.dataset:
         out = load("reloc.benchmark.real").main(real_config_from_args(args))
         print((out / "tables.md").read_text(encoding="utf-8"))

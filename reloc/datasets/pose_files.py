@@ -84,6 +84,12 @@ def iter_records(
         yield lineno, fields
 
 
+MAX_COORDINATE_M = 1e12
+"""The largest |x|, |y|, |z| of a camera centre a pose file may hold (m): far beyond any prediction seen
+(the CVAE's failed estimates land up to 1e5 m away), small enough that squared distances stay finite even
+in float32 (a centre of 1e308 m was accepted and overflowed the metrics)."""
+
+
 def parse_floats(fields: Sequence[str], path: str | os.PathLike, lineno: int) -> list[float]:
     """Parse fields as finite floats; ``ValueError`` naming file and line otherwise."""
     try:
@@ -104,6 +110,10 @@ def read_pose_records(path: str | os.PathLike) -> tuple[list[str], np.ndarray, l
         values = parse_floats(fields[1:], path, lineno)
         if math.sqrt(sum(v * v for v in values[3:])) < 1e-8:
             raise ValueError(f"{path}:{lineno}: zero quaternion")
+        if max(abs(v) for v in values[:3]) > MAX_COORDINATE_M:
+            raise ValueError(
+                f"{path}:{lineno}: camera centre {' '.join(fields[1:4])} beyond {MAX_COORDINATE_M:g} m of the origin"
+            )
         names.append(fields[0])
         rows.append(values)
         linenos.append(lineno)

@@ -162,9 +162,13 @@ def test_help_defaults_and_names_come_from_the_library(capsys, monkeypatch):
 
 def test_lazy_choices_are_argparse_choices(capsys):
     with pytest.raises(SystemExit) as info:
-        main(["benchmark", "--preset", "nope"])
+        main(["benchmark", "--benchmark-preset", "nope"])
     assert info.value.code == 2
-    assert "argument --preset: invalid choice: 'nope' (choose from 'full', 'quick')" in capsys.readouterr().err
+    assert (
+        "argument --benchmark-preset: invalid choice: 'nope' (choose from 'full', 'quick')" in capsys.readouterr().err
+    )
+    assert main(["benchmark", "--preset", "full"]) == 2  # renamed: a model preset everywhere else
+    assert "--preset is now --benchmark-preset NAME" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["ablation", "--group", "nope", "--out", "x"])
     assert "argument --group: invalid choice: 'nope'" in capsys.readouterr().err

@@ -46,6 +46,7 @@ def test_pose_line_is_centre_and_camera_to_world_quaternion(tmp_path):
         ("img.png 1 2 x 1 0 0 0", "not a number"),
         ("img.png 1 2 nan 1 0 0 0", "NaN"),
         ("img.png 1 2 3 0 0 0 0", "zero quaternion"),
+        ("img.png 1e308 2 3 1 0 0 0", "camera centre 1e308 2 3 beyond 1e\\+12 m of the origin"),
     ],
 )
 def test_malformed_pose_line_names_file_and_line(tmp_path, bad_line, message):
