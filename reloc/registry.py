@@ -4,8 +4,11 @@ A method class (a subclass of :class:`reloc.methods.base.UncertaintyMethod`) dec
 its constructor options with their defaults (``default_options()``) and the ``model_class`` it trains
 (an ``nn.Module`` whose ``kind`` equals the method name; None for combinations of other methods).
 Checkpoints store that kind and are rebuilt through :func:`model_class` (``reloc.checkpoint``), the
-evaluation stages and the benchmark build any method through :func:`get_method`, so adding a method
-is one file with a ``@register_method`` class::
+evaluation stages and the benchmark build any method through :func:`get_method`, and read what
+they do with it from its class (``in_default_runs``, ``costly``, ``needs_ood_labels``,
+``benchmark_options``, ``sample_count_options``: :class:`reloc.methods.base.UncertaintyMethod`), so
+adding a method is one file with a ``@register_method`` class (plus its import in
+:mod:`reloc.methods` for a built-in one)::
 
     from reloc.methods.base import UncertaintyMethod
     from reloc.registry import register_method
@@ -34,6 +37,7 @@ __all__ = [
     "model_class",
     "method_names",
     "model_methods",
+    "default_methods",
 ]
 
 METHODS: dict[str, type] = {}
@@ -109,3 +113,18 @@ def model_methods(names: list[str] | tuple[str, ...]) -> list[str]:
             if part not in out and not getattr(get_method(part), "components", ()):
                 out.append(part)
     return out
+
+
+def default_methods(*, costly: bool = True, ood_labels: bool = True, combinations: bool = True) -> tuple[str, ...]:
+    """The methods a run lists by default, in registration order: every one ``in_default_runs``, without
+    the ``costly`` ones unless ``costly``, without those that ``needs_ood_labels`` unless the data has OOD
+    labels (``ood_labels``), without combinations unless ``combinations``."""
+    _load_builtins()
+    return tuple(
+        name
+        for name, cls in METHODS.items()
+        if getattr(cls, "in_default_runs", False)
+        and (costly or not getattr(cls, "costly", False))
+        and (ood_labels or not getattr(cls, "needs_ood_labels", False))
+        and (combinations or not getattr(cls, "components", ()))
+    )

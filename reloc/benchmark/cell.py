@@ -24,11 +24,9 @@ from reloc.benchmark.sets import EvalSets, axis_novelty, pixel_novelty, render_s
 from reloc.config import ModelConfig, TrainConfig, get_preset, replace_checked
 from reloc.evaluation.axes import IN_DISTRIBUTION, evaluate_axes, finite_uncertainty
 from reloc.evaluation.modes import mode_recovery
-from reloc.methods.base import EvalContext, Prediction, UncertaintyMethod, combine_fitted, make_method
+from reloc.methods.base import EvalContext, Prediction, UncertaintyMethod, combine_fitted, make_method, shared_features
 from reloc.metrics import spearman
-from reloc.model import CVAE
 from reloc.registry import get_method
-from reloc.runtime import extract_features
 from synth_scenes import Scene, get_renderer, make_scene
 
 __all__ = [
@@ -94,12 +92,7 @@ def prepare_cell(cfg: BenchmarkConfig, family: str, seed: int) -> Cell:
         ood_families=cfg.ood_families,
     )
     model_cfg, train_cfg = base_configs(cfg, seed)
-    raw_train = raw_eval = None
-    if model_cfg.freeze_backbone:
-        with torch.random.fork_rng(devices=[]):
-            extractor = CVAE(model_cfg)  # the shared frozen backbone: the same seeded weights for every method
-        raw_train = extract_features(extractor, sets.train_images)
-        raw_eval = extract_features(extractor, sets.frames.images)
+    raw_train, raw_eval = shared_features(model_cfg, sets.train_images, sets.frames.images) or (None, None)
     novelty = pixel_novelty(sets.train_images, sets.frames.images)
     return Cell(family, seed, scene, sets, model_cfg, train_cfg, raw_train, raw_eval, novelty)
 

@@ -2,7 +2,9 @@
 
 ``BenchmarkConfig()`` is the full run (4 families x 5 seeds); ``BenchmarkConfig.named("quick")`` one
 family and one seed in minutes (CI). Methods are registry names (:mod:`reloc.registry`): any registered
-method runs with its registered default options, updated by ``method_options[name]``.
+method runs with its registered default options, updated by ``method_options[name]``; the defaults of
+``methods`` and ``method_options`` are read from the method classes (``in_default_runs``, ``costly``,
+``benchmark_options``), so that a new method needs no edit here.
 """
 
 from __future__ import annotations
@@ -14,8 +16,9 @@ from typing import Any
 
 from reloc.config import get_preset
 from reloc.io import config_digest, to_jsonable
-from reloc.registry import get_method, model_methods
+from reloc.registry import default_methods, get_method, method_names, model_methods
 from synth_scenes import OOD_FAMILIES
+from synth_scenes.config import SCENE_PRESETS
 from synth_scenes.environ import MAX_THREADS
 from synth_scenes.generate import GENERATOR_VERSION
 
@@ -24,7 +27,7 @@ __all__ = [
     "FAMILY_SPECS",
     "BenchmarkConfig",
     "BENCHMARK_PRESETS",
-    "DEFAULT_METHOD_OPTIONS",
+    "default_method_options",
     "resolved_identity",
 ]
 
@@ -39,23 +42,28 @@ class FamilySpec:
     ambiguous: bool = True
 
 
+def _from_scene_preset(name: str, ambiguous: bool = True) -> FamilySpec:
+    """The benchmark family ``name``: the scene of ``synth_scenes.SCENE_PRESETS[name]`` (one definition)."""
+    preset = SCENE_PRESETS[name]
+    return FamilySpec(name, preset["family"], dict(preset.get("params", {})), ambiguous=ambiguous)
+
+
 FAMILY_SPECS: dict[str, FamilySpec] = {
     s.name: s
     for s in (
-        FamilySpec("corridor", "corridor", {"landmarks": 0}),
-        FamilySpec("corridor_landmarks", "corridor", {"landmarks": 4}, ambiguous=False),
-        FamilySpec("room", "room", {"landmarks": 0}),
-        FamilySpec("hall", "hall", {"landmarks": 0}),
+        _from_scene_preset("corridor"),
+        _from_scene_preset("corridor_landmarks", ambiguous=False),
+        _from_scene_preset("room"),
+        _from_scene_preset("hall"),
     )
 }
 
-DEFAULT_METHOD_OPTIONS: dict[str, dict[str, Any]] = {
-    "cvae": {"n": 32, "m": 32},
-    "bpn": {"passes": 100},
-    "rvl": {"passes": 8, "train_masks": 4},
-    "hrapr": {"radius": 0.3},
-}
-"""The built-in methods' options in the benchmark (beside their registered defaults)."""
+
+def default_method_options() -> dict[str, dict[str, Any]]:
+    """The registered methods' options in the benchmark (beside their registered defaults): each one's
+    ``benchmark_options``, in registration order (methods without any left out)."""
+    options = {name: dict(getattr(get_method(name), "benchmark_options", {})) for name in method_names()}
+    return {name: opts for name, opts in options.items() if opts}
 
 
 def resolved_identity(preset: str, methods: tuple[str, ...]) -> dict[str, Any]:
@@ -88,7 +96,7 @@ class BenchmarkConfig:
     out: str = "outputs/benchmark"
     families: tuple[str, ...] = ("corridor", "corridor_landmarks", "room", "hall")
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
-    methods: tuple[str, ...] = ("cvae", "bpn", "rvl", "hrapr", "cvae+hrapr", "cvae+hrapr-learned", "cvae-ensemble")
+    methods: tuple[str, ...] = field(default_factory=default_methods)
     ood_families: tuple[str, ...] = ("lateral", "yaw", "light", "unseen")
     image_size: int = 128
     train_frames: int = 500
@@ -100,7 +108,7 @@ class BenchmarkConfig:
     pretrained: bool | None = None  # None: the preset's
     free_bits: float | None = None  # None: the preset's
     samples: int = 100
-    method_options: Mapping[str, Mapping[str, Any]] = field(default_factory=lambda: dict(DEFAULT_METHOD_OPTIONS))
+    method_options: Mapping[str, Mapping[str, Any]] = field(default_factory=default_method_options)
     model_overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     train_overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     mode_tol_m: float = 0.3
@@ -198,10 +206,12 @@ class BenchmarkConfig:
 
     @classmethod
     def named(cls, name: str, **overrides: Any) -> BenchmarkConfig:
-        """A named configuration of :data:`BENCHMARK_PRESETS` with ``overrides``."""
+        """A named configuration of :data:`BENCHMARK_PRESETS` with ``overrides`` (a callable value of a
+        preset is called: what the registry holds when the configuration is made)."""
         if name not in BENCHMARK_PRESETS:
             raise ValueError(f"unknown benchmark preset {name!r}; choose from {sorted(BENCHMARK_PRESETS)}")
-        return cls(**{**BENCHMARK_PRESETS[name], **overrides})
+        preset = {k: v() if callable(v) else v for k, v in BENCHMARK_PRESETS[name].items()}
+        return cls(**{**preset, **overrides})
 
     @classmethod
     def quick(cls, out: str = "outputs/benchmark_quick", **overrides: Any) -> BenchmarkConfig:
@@ -215,13 +225,17 @@ BENCHMARK_PRESETS: dict[str, dict[str, Any]] = {
         "families": ("corridor",),
         "seeds": (0,),
         "image_size": 64,
-        "methods": ("cvae", "bpn", "rvl", "hrapr", "cvae+hrapr", "cvae+hrapr-learned"),
+        "methods": lambda: default_methods(costly=False),
         "train_frames": 400,
         "test_frames": 40,
         "ood_frames": 10,
         "iterations": 400,
         "samples": 50,
         "numbing_frames": 6,
-        "method_options": {**DEFAULT_METHOD_OPTIONS, "bpn": {"passes": 30}, "rvl": {"passes": 8, "train_masks": 2}},
+        "method_options": lambda: {
+            **default_method_options(),
+            "bpn": {"passes": 30},
+            "rvl": {"passes": 8, "train_masks": 2},
+        },
     },
 }

@@ -22,11 +22,9 @@ from reloc.benchmark.config import BenchmarkConfig
 from reloc.benchmark.tables import mean_std  # 'n/a' where a correlation is undefined (None, NaN)
 from reloc.evaluation.axes import finite_uncertainty, frame_errors
 from reloc.evaluation.plots import save_figure
-from reloc.methods.base import UncertaintyMethod
+from reloc.methods.base import UncertaintyMethod, shared_features
 from reloc.metrics import filtered_spearman, spearman
-from reloc.model import CVAE
 from reloc.registry import get_method
-from reloc.runtime import extract_features
 from synth_scenes import distance_to_trajectory, get_ood_family, get_renderer
 
 __all__ = ["numbing_experiment", "saturation_level", "plot_numbing", "numbing_table"]
@@ -69,17 +67,13 @@ def numbing_experiment(
         "lateral": np.linspace(0, _max_lateral(cell), 9),
         "light": np.array([1.0, 0.7, 0.5, 0.35, 0.25, 0.15, 0.1, 0.05]),
     }
-    extractor = None
-    if cell.raw_train is not None:
-        with torch.random.fork_rng(devices=[]):
-            extractor = CVAE(cell.model_cfg)
     methods = {k: v for k, v in fitted.items() if not get_method(k).components}
     result: dict[str, Any] = {}
     for axis, levels in sweeps.items():
         family = get_ood_family(axis)
         per: dict[str, dict[str, list]] = {m: {"u_median": [], "u_iqr": [], "t_mean": [], "t_sd": []} for m in methods}
         pooled: dict[str, tuple[list, list]] = {m: ([], []) for m in methods}
-        dist_axis = []
+        dist_axis, rendered = [], []
         for lv in levels:
             try:
                 T = scene.ood_poses(axis, float(lv), cfg.numbing_frames, rng)
@@ -91,7 +85,10 @@ def numbing_experiment(
             ls = np.array([c.light_scale for c in conds])
             dist = family.distance(distance_m=d_m, distance_deg=d_deg, light_scale=ls, level=np.full(len(T), float(lv)))
             dist_axis.append(float(np.mean(dist)))
-            raw = extract_features(extractor, images) if extractor is not None else None
+            rendered.append((T, images))
+        raws = shared_features(cell.model_cfg, *(images for _, images in rendered))  # the axis' levels at once
+        for k, (T, images) in enumerate(rendered):
+            raw = raws[k] if raws is not None else None
             for name, method in methods.items():
                 gen = torch.Generator().manual_seed(7)
                 if raw is not None and uses_shared_features(method, cell):

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from reloc.benchmark.config import DEFAULT_METHOD_OPTIONS, resolved_identity
+from reloc.benchmark.config import default_method_options, resolved_identity
 from reloc.benchmark.run import cell_path, load_cell
 from reloc.benchmark.tables import mean_std
 from reloc.config import ModelConfig, TrainConfig, get_preset
@@ -41,17 +41,23 @@ from reloc.datasets.paths import check_folder_name
 from reloc.evaluation.axes import IN_DISTRIBUTION, finite_uncertainty
 from reloc.evaluation.protocol import DEFAULT_NUMBING_THRESHOLD_M, average_over_scenes, evaluate_predictions
 from reloc.io import atomic_write_json, atomic_write_text, check_output_dir, config_digest, to_jsonable
-from reloc.methods.base import EvalContext, Prediction, UncertaintyMethod, combine_fitted, make_method, pose_estimate
-from reloc.model import CVAE
-from reloc.registry import get_method, model_methods
-from reloc.runtime import extract_features, num_threads
+from reloc.methods.base import (
+    EvalContext,
+    Prediction,
+    UncertaintyMethod,
+    combine_fitted,
+    make_method,
+    pose_estimate,
+    shared_features,
+)
+from reloc.registry import default_methods, get_method, model_methods
+from reloc.runtime import num_threads
 from synth_scenes.environ import MAX_THREADS
 
 __all__ = [
     "RealBenchmarkConfig",
     "HRAPR_RADIUS_M",
-    "REAL_METHOD_OPTIONS",
-    "NEEDS_OOD_LABELS",
+    "real_method_options",
     "main",
     "run_cell",
     "merge",
@@ -64,11 +70,15 @@ logger = logging.getLogger(__name__)
 HRAPR_RADIUS_M: dict[str, float] = {"7scenes": 0.2, "cambridge": 1.5}
 """HR-APR's neighbourhood radius per dataset kind (docs/method.md §7: 0.2 m indoor, 1.5 m outdoor)."""
 
-REAL_METHOD_OPTIONS: dict[str, dict[str, Any]] = {k: v for k, v in DEFAULT_METHOD_OPTIONS.items() if k != "hrapr"}
-"""The synthetic benchmark's method options without its HR-APR radius (the kind's radius applies)."""
+KIND_OPTIONS = ("radius",)
+"""Method options the dataset kind sets (:meth:`RealBenchmarkConfig.options_for`), not the synthetic benchmark."""
 
-NEEDS_OOD_LABELS = ("cvae+hrapr-learned",)
-"""Methods fitted on the frames' OOD axes, which real datasets do not have."""
+
+def real_method_options() -> dict[str, dict[str, Any]]:
+    """The synthetic benchmark's method options without those the dataset kind sets (HR-APR's radius)."""
+    options = {m: {k: v for k, v in o.items() if k not in KIND_OPTIONS} for m, o in default_method_options().items()}
+    return {m: o for m, o in options.items() if o}
+
 
 METRICS = (
     "median_translation_m",
@@ -101,7 +111,7 @@ class RealBenchmarkConfig:
     scenes: tuple[str, ...]
     out: str = "outputs/benchmark_real"
     seeds: tuple[int, ...] = (0, 1, 2)
-    methods: tuple[str, ...] = ("cvae", "bpn", "rvl", "hrapr", "cvae+hrapr")
+    methods: tuple[str, ...] = field(default_factory=lambda: default_methods(costly=False, ood_labels=False))
     train_split: str = "train"
     test_split: str = "test"
     dataset_options: Mapping[str, Any] = field(default_factory=dict)
@@ -109,7 +119,7 @@ class RealBenchmarkConfig:
     image_size: int | None = None
     iterations: int = 800
     samples: int = 100
-    method_options: Mapping[str, Mapping[str, Any]] = field(default_factory=lambda: dict(REAL_METHOD_OPTIONS))
+    method_options: Mapping[str, Mapping[str, Any]] = field(default_factory=real_method_options)
     numbing_threshold_m: float | None = None
     closest_fraction: float = 0.1
     max_train_frames: int | None = None
@@ -138,7 +148,7 @@ class RealBenchmarkConfig:
             raise ValueError(f"seeds must be non-negative integers, got {list(self.seeds)}")
         for name in self.methods:
             get_method(name)  # one line listing the registered names
-            if name in NEEDS_OOD_LABELS:
+            if getattr(get_method(name), "needs_ood_labels", False):
                 raise ValueError(f"method {name!r} is fitted on OOD axes, which real datasets do not have")
         if not isinstance(self.method_options, Mapping):
             raise ValueError("method_options must be a mapping of method name -> options")
@@ -302,12 +312,7 @@ def run_cell(
     t0 = time.perf_counter()
     model_cfg, train_cfg = cfg.model_configs(seed)
     train, test = splits if splits is not None else load_splits(cfg, scene, model_cfg.resize_shorter)
-    raw_train = raw_test = None
-    if model_cfg.freeze_backbone:
-        with torch.random.fork_rng(devices=[]):
-            extractor = CVAE(model_cfg)  # the shared frozen backbone: the same seeded weights for every method
-        raw_train = extract_features(extractor, train.images)
-        raw_test = extract_features(extractor, test.images)
+    raw_train, raw_test = shared_features(model_cfg, train.images, test.images) or (None, None)
     fitted, training = _fit(cfg, train, raw_train, model_cfg, train_cfg)
     preds = _predict(cfg, fitted, test, raw_test, seed)
     label = f"{scene}/s{seed}"

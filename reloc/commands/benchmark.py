@@ -267,7 +267,7 @@ def real_config_from_args(args: argparse.Namespace):
         if getattr(args, key) is not None:
             over[key] = getattr(args, key)
     if args.option:
-        opts = {k: dict(v) for k, v in real.REAL_METHOD_OPTIONS.items()}
+        opts = {k: dict(v) for k, v in real.real_method_options().items()}
         for method, values in method_options(args.option).items():
             opts.setdefault(method, {}).update(values)
         over["method_options"] = opts

@@ -56,8 +56,12 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--samples", type=int, help="pose samples per image: CVAE samples, BPN/RVL passes"),
         default=CONFIG,
     )
-    lazy(parser.add_argument("--n", type=int, help="CVAE score: generated poses N"), default=CONFIG)
-    lazy(parser.add_argument("--m", type=int, help="CVAE score: importance samples M"), default=CONFIG)
+    for flag, what in (("--n", "generated poses N"), ("--m", "importance samples M")):
+        lazy(
+            parser.add_argument(flag, type=int, help=f"the score's {what}, in every method that takes it"),
+            default=CONFIG,
+            known=lambda key=flag[2:]: _methods_taking(key),
+        )
     parser.add_argument(
         "--option",
         nargs="*",
@@ -81,6 +85,12 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         "--split", action="append", metavar="SPLIT", help="--dataset split to evaluate (repeatable; default test)"
     )
     parser.add_argument("--train-split", default="train", metavar="SPLIT", help="--dataset split to train on")
+
+
+def _methods_taking(count: str) -> list[str]:
+    """The registered methods whose ``sample_count_options`` list ``count`` (``"n"`` or ``"m"``)."""
+    registry = load("reloc.registry")
+    return [n for n in registry.method_names() if count in registry.get_method(n).sample_count_options]
 
 
 def method_options(items: list[str] | None) -> dict[str, dict[str, Any]]:

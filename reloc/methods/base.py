@@ -18,8 +18,14 @@ reads them from the signature, :meth:`~UncertaintyMethod.options` returns an ins
 store them so that :func:`load_method` restores them (keywords given to ``load`` override).
 
 Frozen-backbone methods that allow it (``accepts_features``) take precomputed raw backbone features
-(``raw_features=``) so that an evaluator computes them once per dataset; RVL drops input pixels and
-needs images. All randomness comes from the explicit ``torch.Generator`` (or one generator per image,
+(``raw_features=``) so that an evaluator computes them once per dataset (:func:`shared_features`); RVL
+drops input pixels and needs images.
+
+What the runs do with a method is declared on its class, read through :mod:`reloc.registry`, so that a
+new method is one file: ``in_default_runs`` / ``costly`` (listed by default in every run / only in the
+full benchmark, :func:`reloc.registry.default_methods`), ``needs_ood_labels`` (left out where the data
+has none), ``benchmark_options`` (the benchmarks' options over the registered defaults) and
+``sample_count_options`` (which of ``reloc evaluate --n/--m`` the constructor takes). All randomness comes from the explicit ``torch.Generator`` (or one generator per image,
 :mod:`reloc.rng`): same seed -> identical outputs.
 """
 
@@ -29,6 +35,7 @@ import inspect
 import json
 import logging
 import typing
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -58,6 +65,7 @@ __all__ = [
     "load_method",
     "pose_estimate",
     "combine_fitted",
+    "shared_features",
 ]
 
 
@@ -137,6 +145,17 @@ class UncertaintyMethod:
     accepts_features: ClassVar[bool] = True  # predict(raw_features=...) with a frozen backbone
     sampling: ClassVar[bool] = False  # samples are the pose estimate (closest-fraction rule), not just a cloud
     components: ClassVar[tuple[str, ...]] = ()
+    in_default_runs: ClassVar[bool] = True
+    """Listed by the runs' default ``methods`` (the benchmarks, ``reloc evaluate``)."""
+    costly: ClassVar[bool] = False
+    """Listed by default only in the full synthetic benchmark (not the quick one, the real-data one or
+    ``reloc evaluate``)."""
+    needs_ood_labels: ClassVar[bool] = False
+    """Fitted on the frames' OOD axes (an :class:`EvalContext`): refused on data without them (real datasets)."""
+    benchmark_options: ClassVar[Mapping[str, Any]] = {}
+    """Options the benchmarks run the method with, over its registered defaults (CPU-sized sample counts)."""
+    sample_count_options: ClassVar[tuple[str, ...]] = ()
+    """The evaluation's sample counts (``"n"``, ``"m"``: ``reloc evaluate --n/--m``) the constructor takes."""
     version: ClassVar[int] = 1
     """The method's code version: bump it with a change that alters its numbers, so that the benchmark's
     finished cells of the old code are not resumed (:meth:`reloc.benchmark.BenchmarkConfig.cell_digest`)."""
@@ -531,6 +550,19 @@ def load_method(
     except ValueError as e:
         raise CheckpointError(f"{path}: {e}") from None
     return cls.load(path, map_location, blob=blob, **options)
+
+
+def shared_features(
+    model_cfg: ModelConfig, *image_sets: Any, device: str | torch.device | None = None, progress: bool = False
+) -> tuple[torch.Tensor, ...] | None:
+    """Raw features (N_i, F) of each image set from the frozen backbone that every method trained with
+    ``model_cfg`` builds (the same seeded weights, :func:`reloc.backbones.build_backbone`), computed once
+    for all of them; None without a frozen backbone. The global RNG is left untouched."""
+    if not model_cfg.freeze_backbone:
+        return None
+    with torch.random.fork_rng(devices=[]):
+        extractor = PoseModel(model_cfg).to(torch.device(device or "cpu"))
+    return tuple(extract_features(extractor, images, progress=progress) for images in image_sets)
 
 
 def pose_estimate(name: str, pred: Prediction) -> torch.Tensor:

@@ -74,6 +74,7 @@ class BPNMethod(PassMethod):
 
     name = "bpn"
     model_class = BayesianPoseNet
+    benchmark_options = {"passes": 100}
 
     def __init__(
         self,

@@ -75,6 +75,7 @@ class LearnedCombination(CombinedMethod):
 
     name = "cvae+hrapr-learned"
     components = ("cvae", "hrapr")
+    needs_ood_labels = True
 
     def __init__(self, *, n_folds: int = 2, l2: float = 1e-2, batch_size: int = 64) -> None:
         super().__init__(batch_size=batch_size)

@@ -43,6 +43,8 @@ class CVAEMethod(UncertaintyMethod):
     name = "cvae"
     model_class = CVAE
     sampling = True
+    benchmark_options = {"n": 32, "m": 32}
+    sample_count_options = ("n", "m")
 
     def __init__(
         self,

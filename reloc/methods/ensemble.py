@@ -92,6 +92,8 @@ class CVAEEnsemble(UncertaintyMethod):
     name = "cvae-ensemble"
     model_class = CVAEEnsembleModel
     sampling = True
+    costly = True  # K^2 likelihood evaluations per image
+    sample_count_options = ("n", "m")
 
     def __init__(
         self,

@@ -136,6 +136,7 @@ class HRAPRMethod(UncertaintyMethod):
 
     name = "hrapr"
     model_class = HRAPRRegressor
+    benchmark_options = {"radius": 0.3}  # the synthetic scenes; the real-data benchmark sets its kind's
 
     def __init__(
         self, *, radius: float | None = 0.2, feature_space: str | None = "normalized", batch_size: int = 64

@@ -111,6 +111,7 @@ class RVLMethod(PassMethod):
     name = "rvl"
     model_class = RVLRegressor
     accepts_features = False
+    benchmark_options = {"passes": 8, "train_masks": 4}  # T backbone passes per image: CPU-sized
 
     def __init__(
         self,

@@ -58,9 +58,10 @@ from reloc.methods.base import (
     load_method,
     make_method,
     pose_estimate,
+    shared_features,
 )
-from reloc.registry import METHODS, get_method, model_methods
-from reloc.runtime import extract_features, pick_device, set_threads
+from reloc.registry import METHODS, default_methods, get_method, model_methods
+from reloc.runtime import pick_device, set_threads
 
 __all__ = ["EvaluateConfig", "main", "scene_names"]
 
@@ -77,7 +78,8 @@ class EvaluateConfig:
     written there; default ``out/checkpoints``); train: training dataset directory -- or train_dataset:
     the training split -- (needed for any method without a checkpoint);
     preset: model/training preset for training; iterations: override of the preset's iterations;
-    samples: pose samples per image (CVAE samples, BPN/RVL passes); n, m: the CVAE score's N and M;
+    samples: pose samples per image (CVAE samples, BPN/RVL passes); n, m: the score's N and M, for every
+    method whose constructor takes them (``sample_count_options``: the CVAE, the CVAE ensemble);
     method_options: constructor options per method, e.g. {"rvl": {"passes": 20}};
     numbing_threshold_m: translation threshold of the numbing analysis (None = off);
     pooled: also evaluate the union of all ``data`` as the scene "pooled"; retrain: ignore checkpoints.
@@ -85,7 +87,7 @@ class EvaluateConfig:
 
     data: tuple[str, ...] = ()
     out: str = "outputs/eval"
-    methods: tuple[str, ...] = ("cvae", "bpn", "rvl", "hrapr")
+    methods: tuple[str, ...] = field(default_factory=lambda: default_methods(costly=False, combinations=False))
     checkpoints: str | None = None
     train: str | None = None
     preset: str = "cpu"
@@ -159,10 +161,9 @@ class EvaluateConfig:
         return self.train_dataset.label if self.train_dataset is not None else self.train
 
     def options_for(self, name: str) -> dict[str, Any]:
-        opts = dict(self.method_options.get(name, {}))
-        if name == "cvae":
-            opts = {"n": self.n, "m": self.m, **opts}
-        return opts
+        """``n`` / ``m`` where the method takes them (``sample_count_options``), then ``method_options``."""
+        counts = {k: getattr(self, k) for k in getattr(get_method(name), "sample_count_options", ())}
+        return {**counts, **self.method_options.get(name, {})}
 
     def model_methods(self) -> list[str]:
         """The methods to load or train: the listed model methods and every combination's components."""
@@ -243,9 +244,7 @@ def _obtain_methods(cfg: EvaluateConfig, ckpt_dir: Path, device: torch.device) -
         raw = None
         if method.accepts_features and model_cfg.freeze_backbone and train_cfg.cache_features:
             if train_raw is None:  # every method builds the same seeded frozen backbone: extract once
-                with torch.random.fork_rng(devices=[]):
-                    extractor = get_method("cvae").model_class(model_cfg).to(device)
-                train_raw = extract_features(extractor, train_ds.images, progress=cfg.progress)
+                (train_raw,) = shared_features(model_cfg, train_ds.images, device=device, progress=cfg.progress)
             raw = train_raw
         logger.info("training %s on %s (%d frames, preset %s)", name, cfg.train_label, len(train_ds), cfg.preset)
         t0 = time.perf_counter()

@@ -3,6 +3,8 @@
 import pytest
 
 from reloc.benchmark import BenchmarkConfig
+from reloc.methods.base import UncertaintyMethod
+from reloc.registry import register_method, unregister_method
 from synth_scenes import RenderingUnavailable, get_renderer, make_scene
 
 
@@ -42,3 +44,26 @@ def tiny_benchmark(tmp_path, gl):
         return BenchmarkConfig(**base)
 
     return make
+
+
+class NewBaseline(UncertaintyMethod):
+    """What adding a baseline takes: one class with its options and what the runs do with it."""
+
+    name = "new-baseline"
+    benchmark_options = {"k": 3}
+    sample_count_options = ("n",)
+
+    def __init__(self, *, k: int = 1, n: int = 10, batch_size: int = 64) -> None:
+        super().__init__(batch_size=batch_size)
+        self.k, self.n = k, n
+
+
+@pytest.fixture
+def new_method():
+    """``register(**class_attributes)``: register a variant of :class:`NewBaseline` for this test (removed after)."""
+
+    def register(**attrs):
+        return register_method(type("NewBaselineVariant", (NewBaseline,), attrs), replace=True)
+
+    yield register
+    unregister_method(NewBaseline.name)

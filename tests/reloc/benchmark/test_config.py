@@ -8,9 +8,9 @@ import pytest
 from reloc import config as reloc_config
 from reloc.benchmark import BENCHMARK_PRESETS, BenchmarkConfig
 from reloc.benchmark import config as bench_config
-from reloc.benchmark.config import DEFAULT_METHOD_OPTIONS
 from reloc.benchmark.run import cell_path, pending_cells
 from reloc.registry import get_method
+from synth_scenes.config import SCENE_PRESETS, SceneConfig
 
 
 def test_validation_names_the_problem():
@@ -38,11 +38,24 @@ def test_presets_and_options():
     with pytest.raises(ValueError, match="unknown benchmark preset"):
         BenchmarkConfig.named("huge")
     full = BenchmarkConfig()
-    assert full.options_for("cvae")["n"] == DEFAULT_METHOD_OPTIONS["cvae"]["n"] == 32
+    assert full.options_for("cvae")["n"] == get_method("cvae").benchmark_options["n"] == 32
     assert full.options_for("cvae")["aggregate"] == "mean"  # the registered default, not restated here
     # combinations train their components; the list keeps the configuration's order
     assert BenchmarkConfig(methods=("cvae+hrapr",)).fitted_methods() == ["cvae", "hrapr"]
     assert full.fitted_methods() == ["cvae", "bpn", "rvl", "hrapr", "cvae-ensemble"]
+
+
+def test_a_new_method_joins_the_default_runs_from_its_class_alone(new_method):
+    builtin = BenchmarkConfig().methods
+    new_method()
+    full, quick = BenchmarkConfig(), BenchmarkConfig.named("quick")
+    assert full.methods == (*builtin, "new-baseline") and quick.methods[-1] == "new-baseline"
+    assert full.options_for("new-baseline") == {"k": 3, "n": 10, "batch_size": 64}  # benchmark_options over defaults
+    assert quick.method_options["new-baseline"] == {"k": 3} and quick.method_options["bpn"] == {"passes": 30}
+    new_method(costly=True)  # the full benchmark only
+    assert "new-baseline" in BenchmarkConfig().methods and "new-baseline" not in BenchmarkConfig.named("quick").methods
+    new_method(in_default_runs=False)  # runs only when listed
+    assert BenchmarkConfig().methods == builtin and BenchmarkConfig(methods=("new-baseline",)).methods
 
 
 def test_cell_digest_tracks_what_defines_the_numbers():
@@ -76,3 +89,12 @@ def test_editing_a_preset_a_family_or_a_method_reruns_the_cells(tmp_path, monkey
     with monkeypatch.context() as m:
         m.setattr(bench_config, "GENERATOR_VERSION", 99)
         assert pending_cells(cfg) == [("corridor", 0)]
+
+
+def test_benchmark_families_are_the_scene_presets_of_synth_scenes():
+    """One namespace of scene variants: each benchmark family is the synth_scenes preset of its name."""
+    for name, spec in bench_config.FAMILY_SPECS.items():
+        preset = SceneConfig.preset(name)
+        assert (spec.scene_family, dict(spec.params)) == (preset.family, dict(SCENE_PRESETS[name]["params"]))
+    with pytest.raises(ValueError, match="'corridor-landmarks' is now 'corridor_landmarks'"):
+        SceneConfig.preset("corridor-landmarks")

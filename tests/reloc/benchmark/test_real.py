@@ -15,6 +15,7 @@ from reloc.benchmark.real import RealBenchmarkConfig, cell_path, main, run_cell
 from reloc.cli import main as cli
 from reloc.geometry import make_pose, so3_exp
 from reloc.io import to_jsonable
+from reloc.registry import get_method
 
 pytestmark = [
     pytest.mark.filterwarnings("ignore::reloc.diagnostics.LatentCollapseWarning"),
@@ -117,6 +118,20 @@ def test_config_validation(root):
         config(root, "x", kind="ceiling").kind == "vapor_ceiling"
         and config(root, "x", kind="ceiling").threshold_m is None
     )
+
+
+def test_default_methods_and_options_come_from_the_method_classes(root, new_method):
+    cfg = RealBenchmarkConfig(kind="7scenes", root=str(root), scenes=("chess",))
+    assert "cvae+hrapr-learned" not in cfg.methods and "cvae-ensemble" not in cfg.methods  # OOD labels, costly
+    assert "hrapr" not in cfg.method_options and cfg.options_for("hrapr")["radius"] == 0.2  # the kind's radius
+    assert cfg.method_options["cvae"] == get_method("cvae").benchmark_options
+    new_method()
+    cfg = RealBenchmarkConfig(kind="7scenes", root=str(root), scenes=("chess",))
+    assert cfg.methods[-1] == "new-baseline" and cfg.method_options["new-baseline"] == {"k": 3}
+    new_method(needs_ood_labels=True)
+    assert "new-baseline" not in RealBenchmarkConfig(kind="7scenes", root=str(root), scenes=("chess",)).methods
+    with pytest.raises(ValueError, match="'new-baseline' is fitted on OOD axes"):
+        RealBenchmarkConfig(kind="7scenes", root=str(root), scenes=("chess",), methods=("new-baseline",))
 
 
 def test_cli_real_mode(tmp_path, root, capsys):

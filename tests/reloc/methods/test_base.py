@@ -9,6 +9,7 @@ from reloc.checkpoint import CheckpointError
 from reloc.config import get_preset
 from reloc.geometry import make_pose, so3_exp
 from reloc.methods import METHODS, CVAEMethod, Prediction, get_method, load_method, make_method
+from reloc.methods.base import shared_features
 
 pytestmark = [
     pytest.mark.filterwarnings("ignore::reloc.diagnostics.LatentCollapseWarning"),
@@ -137,6 +138,33 @@ def test_shared_features_give_the_same_predictions(fitted, query, name):
     )
     torch.testing.assert_close(a.point, b.point)
     torch.testing.assert_close(a.uncertainty, b.uncertainty)
+
+
+def test_shared_features_are_what_every_fitted_method_computes(fitted, query):
+    """One extraction serves every method trained with the model config: the same seeded frozen backbone."""
+    mcfg, _ = configs()
+    train, test = scene(5, seed=2)[0], query
+    raw_train, raw_test = shared_features(mcfg, train, test)
+    assert raw_train.shape[0] == 5 and raw_test.shape[0] == len(query)
+    for name in ("cvae", "bpn", "hrapr"):
+        torch.testing.assert_close(raw_test, fitted[name].raw_features(test), rtol=0, atol=0)
+    state = torch.random.get_rng_state()
+    shared_features(mcfg, test)
+    assert torch.equal(state, torch.random.get_rng_state())  # the global RNG is left alone
+    assert shared_features(mcfg.replace(freeze_backbone=False), test) is None
+
+
+def test_what_the_runs_read_from_a_method_class_is_valid():
+    """The class attributes the runs read (reloc.registry.default_methods, the benchmarks, reloc evaluate)
+    name real constructor options, so that reading them can never build a method with an unknown option."""
+    for name in METHODS:
+        cls = get_method(name)
+        options = cls.default_options()
+        assert set(cls.benchmark_options) <= set(options), name
+        assert set(cls.sample_count_options) <= {"n", "m"} & set(options), name
+        make_method(name, **cls.benchmark_options)
+    assert get_method("cvae").sample_count_options == get_method("cvae-ensemble").sample_count_options == ("n", "m")
+    assert [n for n in METHODS if get_method(n).needs_ood_labels] == ["cvae+hrapr-learned"]
 
 
 def test_batching_does_not_change_deterministic_outputs(fitted, query):

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from reloc.cli import main as cli
-from reloc.methods import load_method
+from reloc.methods import UncertaintyMethod, load_method
+from reloc.registry import register_method, unregister_method
 from reloc.stages.evaluate import EvaluateConfig, main
 
 pytestmark = [
@@ -113,3 +114,28 @@ def test_config_errors_before_any_work(tiny_data, tmp_path):
         _cfg(tiny_data, tmp_path / "afile" / "out")
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
         main(_cfg(tiny_data, tmp_path / "o", train=None, checkpoints=str(tmp_path / "none"), methods=("bpn",)))
+
+
+class _TakesN(UncertaintyMethod):
+    name = "takes-n"
+    sample_count_options = ("n",)
+
+    def __init__(self, *, n: int = 10, batch_size: int = 64) -> None:
+        super().__init__(batch_size=batch_size)
+        self.n = n
+
+
+def test_n_and_m_reach_every_method_that_takes_them(tmp_path):
+    def cfg(**kw):
+        return EvaluateConfig(data=(str(tmp_path),), checkpoints=str(tmp_path / "ck"), out=str(tmp_path / "o"), **kw)
+
+    c = cfg(n=5, m=3, method_options={"cvae-ensemble": {"m": 7}})
+    assert c.options_for("cvae") == {"n": 5, "m": 3} and c.options_for("bpn") == {}
+    assert c.options_for("cvae-ensemble") == {"n": 5, "m": 7}  # --n reaches the ensemble; --option wins
+    assert c.methods == ("cvae", "bpn", "rvl", "hrapr")  # model methods, not the costly ensemble
+    register_method(_TakesN)
+    try:
+        c = cfg(n=5, m=3)
+        assert c.methods[-1] == "takes-n" and c.options_for("takes-n") == {"n": 5}
+    finally:
+        unregister_method("takes-n")
