@@ -3,7 +3,7 @@
 :func:`markdown_to_html` converts the small Markdown subset the tables use (headings, bold lines,
 pipe tables, paragraphs); :func:`report_html` assembles ``report.html`` of an evaluation report: the
 tables, the AUROC of OOD detection per method and scene (:func:`auroc_table`, where labels exist) and
-the figures. Every string from the data (method and scene names, file names) is HTML-escaped.
+the figures with their captions. Every string from the data (method and scene names, file names) is HTML-escaped.
 
 The page is built by these few functions rather than a template engine: it is one static document with
 no loops beyond rows and figures, and keeping it dependency-free keeps ``reloc evaluate`` installable
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import base64
 import html
+import os
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -85,12 +86,20 @@ def page(title: str, body: str) -> str:
     )
 
 
-def _img(path: Path) -> str:
+def _img(path: Path, caption: str) -> str:
     data = base64.b64encode(path.read_bytes()).decode("ascii")
     return (
-        f"<figure><img alt='{html.escape(path.stem)}' src='data:image/png;base64,{data}'>"
-        f"<figcaption>{html.escape(path.stem)}</figcaption></figure>"
+        f"<figure><img alt='{html.escape(path.stem, quote=True)}' src='data:image/png;base64,{data}'>"
+        f"<figcaption>{html.escape(caption)}</figcaption></figure>"
     )
+
+
+def _picture(item: str | os.PathLike | tuple[str | os.PathLike, str]) -> tuple[Path, str]:
+    """A figure as (path, caption): a bare path is captioned with its stem."""
+    if isinstance(item, tuple):
+        path, caption = item
+        return Path(path), str(caption)
+    return Path(item), Path(item).stem
 
 
 def auroc_table(results: Mapping[str, Mapping[str, Any]], scenes: Sequence[str]) -> str:
@@ -116,16 +125,20 @@ def auroc_table(results: Mapping[str, Mapping[str, Any]], scenes: Sequence[str])
 
 
 def report_html(
-    results: Mapping[str, Mapping[str, Any]], scenes: Sequence[str], root: Path, pictures: Mapping[str, Sequence[Path]]
+    results: Mapping[str, Mapping[str, Any]],
+    scenes: Sequence[str],
+    root: Path,
+    pictures: Mapping[str, Sequence[Path | tuple[Path, str]]],
 ) -> str:
-    """``report.html``: the Markdown tables of the report and, per (method, scene), its figures (PNG files
-    under ``root``, embedded as data URIs)."""
+    """``report.html``: the Markdown tables of the report and, per heading (e.g. ``method – scene``), its
+    figures (PNG paths, or (path, caption) pairs; embedded as data URIs, a missing file left out).
+    ``root`` is the report folder (kept for callers; the figures are embedded, not linked)."""
     body = [markdown_to_html(format_markdown(dict(results), list(scenes)))]
     roc = auroc_table(results, scenes)
     if roc:
         body.append(markdown_to_html(roc))
     for label, paths in pictures.items():
-        figs = [_img(p) for p in paths if Path(p).is_file()]
+        figs = [_img(path, caption) for path, caption in map(_picture, paths) if path.is_file()]
         if figs:
             body.append(f"<h2>{html.escape(label)}</h2>\n" + "\n".join(figs))
     return page("Evaluation report", "\n".join(body))

@@ -313,6 +313,7 @@ def _metrics(
         closest_fraction=cfg.closest_fraction,
     )
     m["n_nonfinite_uncertainty"] = n_bad
+    m["per_image"].update(ood_family=labels.family, ood_level=labels.level)  # the report's uncertainty by level
     if (labels.family == IN_DISTRIBUTION).any() and labels.axes():
         m["axes"] = evaluate_axes(
             est,

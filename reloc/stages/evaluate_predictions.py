@@ -80,7 +80,7 @@ def main(cfg: EvaluatePredictionsConfig) -> Path:
             cfg.hrapr_release, method=cfg.method or HRAPR_METHOD, numbing_threshold_m=cfg.numbing_threshold_m
         )
     else:
-        method = cfg.method or "method"
+        method = cfg.method or Path(cfg.predictions).stem  # the report's label: the file's name, not "method"
         per_scene = {}
         for files in pair_scene_files(cfg.predictions, cfg.ground_truth, cfg.uncertainty, ood=cfg.ood, scene=cfg.scene):
             per_scene[files.scene] = evaluate_prediction_files(

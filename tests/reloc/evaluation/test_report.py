@@ -108,3 +108,59 @@ def test_report_page_has_the_auroc_table_and_a_roc_figure_per_scene(tmp_path):
     assert f"<td>bpn</td><td>{results['bpn']['yaw']['auroc_ood']:.3f}</td>" in table
     assert (out / "figures" / "roc" / "yaw.png").is_file() and not (out / "figures" / "roc" / "chess.png").exists()
     assert "<h2>OOD detection – yaw</h2>" in page and page.count("alt='yaw'") == 1
+
+
+def _with_ood_levels(seed, n=36):
+    """A pooled-like scene: test frames and two OOD axes, with the per-frame family and level."""
+    rng = np.random.default_rng(seed)
+    family = np.repeat(["test", "yaw", "light"], n // 3)
+    level = np.r_[np.zeros(n // 3), np.repeat([0.0, 1.0], n // 6), np.repeat([1.0, 0.15], n // 6)]
+    gt = np.repeat(np.eye(4)[None], n, axis=0)
+    gt[:, :3, 3] = rng.normal(size=(n, 3))
+    est = gt.copy()
+    est[:, :3, 3] += rng.normal(size=(n, 3)) * 0.1
+    est[3, :3, 3] += 9e4  # one prediction 90 km away
+    is_ood = (family == "yaw") & (level > 0) | (family == "light") & (level < 1)
+    m = evaluate_predictions(est, gt, rng.random(n) + is_ood, scene_name="pooled", is_ood=is_ood)
+    m["per_image"].update(ood_family=family, ood_level=level)
+    return m
+
+
+def test_page_structure_ood_levels_off_scene_count_and_labels(tmp_path):
+    """Figures are written and embedded with their captions (the off-scene count, the OOD-level
+    figure), the AUROC table is there, and labels replace the file-derived keys where a person reads."""
+    results = {"method": {"ground_truth": _with_ood_levels(0)}}
+    out = write_report(
+        results, tmp_path / "rep", method_labels={"method": "CVAE"}, scene_labels={"ground_truth": "corridor"}
+    )
+    figs = out / "figures" / "method"  # files keep the keys
+    assert (figs / "ground_truth_ood_levels.png").is_file() and (figs / "ground_truth_trajectory.png").is_file()
+    assert (out / "figures" / "roc" / "ground_truth.png").is_file()
+    page = (out / "report.html").read_text()
+    n_png = len(list((out / "figures").rglob("*.png")))
+    assert page.count("data:image/png;base64,") == n_png == 7  # 4 scatter/sparsification, trajectory, levels, ROC
+    for stem in ("ground_truth_ood_levels", "ground_truth_trajectory", "ground_truth"):
+        assert f"alt='{stem}'" in page
+    assert "<figcaption>ground_truth_trajectory: 1 of 36 predictions off-scene</figcaption>" in page
+    assert "ground_truth_ood_levels: uncertainty and error by OOD level" in page
+    assert "<h2>CVAE – corridor</h2>" in page and "<h2>OOD detection – corridor</h2>" in page
+    table = page.split("OOD detection: AUROC")[1].split("</table>")[0]
+    assert (
+        "<th>corridor</th>" in table
+        and f"<td>CVAE</td><td>{results['method']['ground_truth']['auroc_ood']:.3f}" in table
+    )
+    for key_shown in ("method –", "<td>method</td>", "– ground_truth", "<th>ground_truth</th>"):
+        assert key_shown not in page
+    assert "| CVAE |" in (out / "table.md").read_text()
+    assert json.loads((out / "metrics.json").read_text())["method"] == "method"  # machine outputs keep keys
+    rows = (out / "per_image" / "method" / "ground_truth.csv").read_text().splitlines()
+    assert rows[0] == "image,t_err_m,r_err_deg,uncertainty,is_ood,ood_level,ood_family" and rows[-1].endswith(",light")
+
+
+def test_labels_are_checked(tmp_path):
+    results = {"a": {"s": scene_metrics(6)}, "b": {"s": scene_metrics(7)}}
+    with pytest.raises(ValueError, match="unknown methods"):
+        write_report(results, tmp_path / "x", figures=False, method_labels={"c": "C"})
+    with pytest.raises(ValueError, match="distinct"):
+        write_report(results, tmp_path / "y", figures=False, method_labels={"a": "b"})
+    assert not (tmp_path / "y").exists() or not any((tmp_path / "y").iterdir())
