@@ -92,6 +92,7 @@ class EnvConfig:
     fuse_backbone: bool = True
     render_backend: str = "lean"
     uncertainty: str = "score"
+    observe_change: bool = False
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -116,6 +117,7 @@ class EnvConfig:
         if self.image_size is not None:
             s(self, "image_size", _int_in("image_size", self.image_size, *IMAGE_SIZE_RANGE))
         _flag("include_image", self.include_image)
+        _flag("observe_change", self.observe_change)
         _flag("continuous", self.continuous)
         if not isinstance(self.uncertainty, str) or self.uncertainty not in UNCERTAINTY_SOURCES:
             raise ValueError(

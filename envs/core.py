@@ -139,7 +139,7 @@ class RelocCore:
         self.t_lo = (np.asarray(mesh.bounds[0]) - 1.0).astype(np.float32)
         self.t_hi = (np.asarray(mesh.bounds[1]) + 1.0).astype(np.float32)
         self.observation_space = observation_space(
-            cfg.n_samples, self.t_lo, self.t_hi, setup.image_size if cfg.include_image else None
+            cfg.n_samples, self.t_lo, self.t_hi, setup.image_size if cfg.include_image else None, cfg.observe_change
         )
         self.action_space = action_space(cfg.continuous)
         self._spread_high = self.observation_space["sample_spread"].high
@@ -185,6 +185,7 @@ class RelocCore:
     def start(self, i: int, spec: StartSpec, rng: np.random.Generator) -> None:
         """Place camera ``i`` for a new episode: seed its torch generator from ``rng``, then draw the start."""
         self.generators[i] = torch.Generator().manual_seed(int(rng.integers(2**62)))
+        self.previous_uncertainty[i] = np.nan  # a new episode: no change to observe at its first view
         s: Start = draw_start(spec, self.scene, self.mapped_reference, rng)
         self.position[i], self.yaw[i], self.pitch[i], self.roll[i] = s.position, s.yaw, s.pitch, s.roll
         self.light_scale[i] = s.light_scale
@@ -256,6 +257,10 @@ class RelocCore:
         uncertainty = observed_uncertainty(raw)
         d_m, d_deg = distance_to_trajectory(T, self.mapped_reference)
         obs["uncertainty"] = uncertainty[:, None].astype(np.float32)
+        if cfg.observe_change:  # U_t - U_(t-1); 0 at an episode's first view (previous: NaN, see start())
+            prev = self.previous_uncertainty[idx]
+            change = np.where(np.isnan(prev), 0.0, uncertainty - np.nan_to_num(prev))
+            obs["uncertainty_change"] = change[:, None].astype(np.float32)
         if cfg.include_image:
             obs["image"] = images
         obs = {key: obs[key] for key in self.observation_space.spaces}  # the space's key order

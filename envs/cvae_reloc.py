@@ -100,6 +100,7 @@ class CVAERelocEnv(gym.Env):
     | ``pose_samples`` | (N, 7) | float32 | N CVAE samples: camera centre x, y, z (m, clipped to the scene box +- 1 m) and quaternion qw, qx, qy, qz (camera-to-world, qw >= 0) |
     | ``uncertainty`` | (1,) | float32 | U = symlog(u) = sign(u) log(1 + abs(u)) of the raw uncertainty u of the ``uncertainty=`` source (default: -epistemic score, nats; higher = less certain); inside [-710, 710] for every finite u, 710 for a non-finite one |
     | ``sample_spread`` | (2,) | float32 | RMS distance of the samples' centres to their mean (m), mean rotation angle to the medoid sample (deg) |
+    | ``uncertainty_change`` | (1,) | float32 | U_t - U_(t-1), 0 at an episode's first view (only with ``observe_change=True``: what a memoryless policy needs to tell which way the uncertainty falls) |
     | ``image`` | (H, W, 3) | uint8 | the rendered view (only with ``include_image=True``) |
 
     Temporal filtering [beyond the paper] is a wrapper: :class:`envs.wrappers.UncertaintyEMA` adds
@@ -180,7 +181,7 @@ class CVAERelocEnv(gym.Env):
     confident_uncertainty=None, uncertainty_gain=0.1, step_cost=0.01, success_bonus=1.0,
     yfov_deg=None, device="cpu", torch_threads=None, inference_threads=None, inference_processes=None,
     fuse_backbone=True,
-    render_backend="lean", uncertainty="score", render_mode=None)``, checked by
+    render_backend="lean", uncertainty="score", observe_change=False, render_mode=None)``, checked by
     :class:`envs.config.EnvConfig` (``ValueError`` naming the argument and the allowed values):
 
     * ``checkpoint=None`` uses the bundled model; ``None`` scene arguments take the checkpoint's

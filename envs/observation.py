@@ -17,6 +17,7 @@ __all__ = [
     "UNCERTAINTY_BOUNDS",
     "UNCERTAINTY_SOURCES",
     "NON_FINITE_UNCERTAINTY",
+    "CHANGE_BOUNDS",
     "observation_space",
     "summarize",
     "symlog",
@@ -56,8 +57,16 @@ def observed_uncertainty(raw: np.ndarray) -> np.ndarray:
         return np.where(np.isfinite(u), symlog(np.where(np.isfinite(u), u, 0.0)), NON_FINITE_UNCERTAINTY)
 
 
-def observation_space(n_samples: int, t_lo: np.ndarray, t_hi: np.ndarray, image_size: int | None) -> spaces.Dict:
-    """The single-camera observation space (``image_size`` None: no image entry)."""
+CHANGE_BOUNDS = (UNCERTAINTY_BOUNDS[0] - UNCERTAINTY_BOUNDS[1], UNCERTAINTY_BOUNDS[1] - UNCERTAINTY_BOUNDS[0])
+"""The space of ``uncertainty_change`` = U_t - U_(t-1) (``observe_change=True``): the difference of two
+observed uncertainties."""
+
+
+def observation_space(
+    n_samples: int, t_lo: np.ndarray, t_hi: np.ndarray, image_size: int | None, change: bool = False
+) -> spaces.Dict:
+    """The single-camera observation space (``image_size`` None: no image entry; ``change``: with
+    ``uncertainty_change``)."""
     N = n_samples
     sample_lo = np.concatenate([np.tile(t_lo, (N, 1)), np.tile([0.0, -1, -1, -1], (N, 1))], 1)
     sample_hi = np.concatenate([np.tile(t_hi, (N, 1)), np.ones((N, 4))], 1)
@@ -66,6 +75,8 @@ def observation_space(n_samples: int, t_lo: np.ndarray, t_hi: np.ndarray, image_
         "uncertainty": spaces.Box(*UNCERTAINTY_BOUNDS, shape=(1,), dtype=np.float32),
         "sample_spread": spaces.Box(0.0, np.array([np.linalg.norm(t_hi - t_lo), 180.0], np.float32), dtype=np.float32),
     }
+    if change:
+        obs["uncertainty_change"] = spaces.Box(*CHANGE_BOUNDS, shape=(1,), dtype=np.float32)
     if image_size is not None:
         obs["image"] = spaces.Box(0, 255, (image_size, image_size, 3), dtype=np.uint8)
     return spaces.Dict(obs)

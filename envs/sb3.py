@@ -52,10 +52,14 @@ __all__ = [
     "CVAERelocExtractor",
     "symlog",
     "RAW_KEYS",
+    "CHANGE_KEY",
     "BOUNDED_KEYS",
 ]
 
 RAW_KEYS = frozenset({"pose_samples", "uncertainty", "sample_spread"})
+CHANGE_KEY = "uncertainty_change"
+"""The optional key of ``observe_change=True``, which :class:`CVAERelocExtractor` takes on the env's own
+observations (``bounded=False``)."""
 """The env's observation keys (without ``image``)."""
 BOUNDED_KEYS = frozenset({"centres", "quaternions", "uncertainty_symlog", "spread_symlog"})
 """The keys of :func:`bounded_observation` (without ``image``, passed through)."""
@@ -161,8 +165,10 @@ def symlog(x: torch.Tensor) -> torch.Tensor:
     return torch.sign(x) * torch.log1p(torch.abs(x))
 
 
-def _check_raw_space(space: spaces.Space, who: str, image: bool) -> None:
+def _check_raw_space(space: spaces.Space, who: str, image: bool, change: bool = False) -> None:
     keys = set(space.spaces) if isinstance(space, spaces.Dict) else None
+    if change and keys is not None:
+        keys = keys - {CHANGE_KEY}
     allowed = (keys == RAW_KEYS) or (image and keys == RAW_KEYS | {"image"})
     if not allowed:
         need = sorted(RAW_KEYS) if not image else f"{sorted(RAW_KEYS)} (and optionally 'image')"
@@ -242,8 +248,9 @@ class CVAERelocExtractor(BaseFeaturesExtractor):
     :class:`BoundedObservation` (the default of :func:`make_sb3_vec_env`) is used as it is -- the same
     features either way. From the N centres (in [-1, 1] by the scene box) and N quaternions, flattened,
     plus the mean centre and mean quaternion over the samples (their order carries no meaning), and the
-    symlog of uncertainty (B, 1) and of sample spread (B, 2). -> (B, 7 N + 7 + 3). An observation with
-    ``image`` (``include_image=True``) is refused.
+    symlog of uncertainty (B, 1) and of sample spread (B, 2), and with ``observe_change=True`` the symlog
+    of ``uncertainty_change`` (B, 1). -> (B, 7 N + 7 + 3 [+ 1]). An observation with ``image``
+    (``include_image=True``) is refused.
     """
 
     def __init__(self, observation_space: spaces.Dict) -> None:
@@ -252,9 +259,10 @@ class CVAERelocExtractor(BaseFeaturesExtractor):
         if not self.bounded:
             if keys is not None and keys - RAW_KEYS - BOUNDED_KEYS == {"image"}:
                 raise ValueError(f"CVAERelocExtractor needs the observation keys {sorted(RAW_KEYS)} (no image)")
-            _check_raw_space(observation_space, "CVAERelocExtractor (no image)", image=False)
+            _check_raw_space(observation_space, "CVAERelocExtractor (no image)", image=False, change=True)
+        self.change = keys is not None and CHANGE_KEY in keys
         n = observation_space["centres" if self.bounded else "pose_samples"].shape[0]
-        super().__init__(observation_space, features_dim=7 * n + 7 + 3)
+        super().__init__(observation_space, features_dim=7 * n + 7 + 3 + int(self.change))
         if self.bounded:
             mid, half = torch.zeros(3), torch.ones(3)
         else:
@@ -266,4 +274,7 @@ class CVAERelocExtractor(BaseFeaturesExtractor):
         f = observations if self.bounded else bounded_observation(observations, self.centre_mid, self.centre_half)
         centres, quats = f["centres"], f["quaternions"]  # (B, N, 3) in [-1, 1], (B, N, 4) with qw >= 0
         means = torch.cat([centres.mean(1), quats.mean(1)], 1)  # (B, 7)
-        return torch.cat([centres.flatten(1), quats.flatten(1), means, f["uncertainty_symlog"], f["spread_symlog"]], 1)
+        parts = [centres.flatten(1), quats.flatten(1), means, f["uncertainty_symlog"], f["spread_symlog"]]
+        if self.change:
+            parts.append(symlog(observations[CHANGE_KEY]))
+        return torch.cat(parts, 1)

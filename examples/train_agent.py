@@ -121,6 +121,7 @@ class TrainAgentConfig:
     deterministic: bool = True
     threads: int = 1
     progress: bool = True
+    observe_change: bool = False
     env_kwargs: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -158,6 +159,8 @@ class TrainAgentConfig:
     def env_arguments(self) -> dict[str, Any]:
         """Env keyword arguments shared by training and evaluation."""
         kw = {"n_samples": self.n_samples, "m_samples": self.m_samples, **self.env_kwargs}
+        if self.observe_change:
+            kw["observe_change"] = True
         if self.checkpoint is not None:
             kw["checkpoint"] = self.checkpoint
         return kw
@@ -537,6 +540,11 @@ def parse_args(argv: Sequence[str] | None = None) -> TrainAgentConfig:
     p.add_argument("--n-epochs", type=int, default=d.n_epochs)
     p.add_argument("--learning-rate", type=float, default=d.learning_rate)
     p.add_argument("--stochastic", action="store_true", help="evaluate PPO with sampled actions (default: argmax)")
+    p.add_argument(
+        "--observe-change",
+        action="store_true",
+        help="the policy also observes U_t - U_(t-1) (the env's observe_change=True): what the hill climber compares",
+    )
     p.add_argument("--threads", type=int, default=d.threads)
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("-v", "--verbose", action="store_true")
@@ -563,6 +571,7 @@ def parse_args(argv: Sequence[str] | None = None) -> TrainAgentConfig:
         n_epochs=a.n_epochs,
         learning_rate=a.learning_rate,
         deterministic=not a.stochastic,
+        observe_change=a.observe_change,
         threads=a.threads,
         progress=not a.no_progress,
     )

@@ -32,3 +32,24 @@ def test_every_source_observes_inside_the_space_and_reports_its_raw_value(make_e
         assert np.isfinite(info["epistemic_score"])
     if source == "score":
         assert info["uncertainty_raw"] == pytest.approx(-info["epistemic_score"], rel=1e-6)
+
+
+def test_observe_change_is_the_step_difference_of_the_observed_uncertainty(make_env):
+    """observe_change=True: uncertainty_change = U_t - U_(t-1), 0 at an episode's first view; inside its
+    space; the other entries unchanged (the same seed gives the same U with and without it)."""
+    env, plain = make_env(observe_change=True), make_env()
+    assert (
+        "uncertainty_change" in env.observation_space.spaces
+        and "uncertainty_change" not in plain.observation_space.spaces
+    )
+    for seed in range(2):
+        obs, _ = env.reset(seed=seed, options={"ood_family": "yaw", "level": 0.4})
+        ref, _ = plain.reset(seed=seed, options={"ood_family": "yaw", "level": 0.4})
+        assert obs["uncertainty_change"][0] == 0.0 and obs["uncertainty"] == ref["uncertainty"]
+        previous = obs["uncertainty"][0]
+        for action in (4, 4, 0, 5):
+            obs, *_ = env.step(action)
+            ref, *_ = plain.step(action)
+            assert env.observation_space.contains(obs) and obs["uncertainty"] == ref["uncertainty"]
+            assert obs["uncertainty_change"][0] == pytest.approx(obs["uncertainty"][0] - previous, abs=1e-5)
+            previous = obs["uncertainty"][0]

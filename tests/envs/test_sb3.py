@@ -215,3 +215,17 @@ def test_ppo_improves_the_return_over_its_initial_policy(tiny_kwargs, keep_headi
     print(f"PPO seed {seed} mean return: initial policy {before:.2f}, after 3072 steps {after:.2f}")
     assert after > before + 1.5, (before, after)
     assert after > 0.6 * before, (before, after)  # returns are negative: at least 40 % of the cost gone
+
+
+def test_the_extractor_takes_the_uncertainty_change(tiny_kwargs):
+    """With observe_change=True the extractor adds one feature, the symlog of the change."""
+    env = CVAERelocEnv(observe_change=True, **tiny_kwargs)
+    extractor = CVAERelocExtractor(env.observation_space)
+    n = env.observation_space["pose_samples"].shape[0]
+    assert extractor.features_dim == 7 * n + 11
+    obs, _ = env.reset(seed=0)
+    obs, *_ = env.step(4)
+    features = extractor({k: torch.as_tensor(v)[None] for k, v in obs.items()})
+    assert features.shape == (1, 7 * n + 11)
+    assert features[0, -1].item() == pytest.approx(symlog(torch.as_tensor(obs["uncertainty_change"])).item())
+    env.close()
