@@ -335,11 +335,16 @@ def test_sigterm_mid_cell_keeps_finished_cells_and_the_rerun_computes_only_the_r
             os.kill(os.getpid(), signal.SIGTERM)
             time.sleep(5)  # the handler raises here
 
-    before = signal.getsignal(signal.SIGTERM)
-    counting = CountingCells(monkeypatch, before=terminate_at_seed_1)
-    with pytest.raises(Terminated):
-        benchmark_main(cfg)
-    assert signal.getsignal(signal.SIGTERM) == before  # the handler is gone again
+    # an earlier test's library (Ray) may have left its own SIGTERM handler, which the benchmark leaves in
+    # place (it installs its own only over the default): start from the default, as a fresh process does
+    foreign = signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        counting = CountingCells(monkeypatch, before=terminate_at_seed_1)
+        with pytest.raises(Terminated):
+            benchmark_main(cfg)
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handler is gone again
+    finally:
+        signal.signal(signal.SIGTERM, foreign)
     assert counting.seeds == [0, 1] and list(cells(cfg.out)) == ["corridor_s0.json"] and temp_files(tmp_path) == []
     s0 = cell_path(tmp_path / "bench", "corridor", 0)
     written = (s0.stat().st_mtime_ns, s0.read_bytes())
